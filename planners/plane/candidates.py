@@ -9,7 +9,7 @@ arc-length fraction ``t / (S - 1)`` of each path (first sample = start, last = g
 Each candidate's scalar ``return`` encodes the lexicographic objective exactly (see
 :mod:`planners.plane.returns`)::
 
-    return = targets_sensed * 2**35 - round(length_km * 1e6)
+    return = targets_sensed * 2**34 - round(length_km * 1e6)
 
 so maximising the summed return over the team maximises the targets sensed (a target
 seen by several UAVs counting for each) and, among equal counts, minimises the total
@@ -121,7 +121,7 @@ class VehicleCandidates:
     cost : numpy.ndarray, shape (K,)
         Graph cost (length / threat-exposure blend), non-decreasing.
     returns : numpy.ndarray, shape (K,)
-        Exact lexicographic return ``targets * 2**35 - round(length * 1e6)``.
+        Exact lexicographic return ``targets * 2**34 - round(length * 1e6)``.
     """
 
     vehicle: int
@@ -175,7 +175,7 @@ def vehicle_candidates(
     ------
     ValueError
         Message starting ``"length:"`` if a path exceeds the exact-encoding cap
-        (33.55 km).
+        ``2**34 / N`` mm (5 726 km for N = 3).
 
     Notes
     -----
@@ -192,7 +192,7 @@ def vehicle_candidates(
         sensed = np.zeros((0, world.n_targets), dtype=bool)
     targets = sensed.sum(axis=1).astype(np.int64)
     length = path_lengths(lines)
-    returns = encode_return(targets, length)
+    returns = encode_return(targets, length, team_size=world.n_vehicles)
     for line in lines:
         line.setflags(write=False)
     _freeze(samples, sensed, targets, length, cost, returns)

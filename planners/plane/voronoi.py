@@ -41,6 +41,7 @@ and vehicle locations"):
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass
 
 import networkx as nx
@@ -305,21 +306,22 @@ def _attach(
     d = np.linalg.norm(pos - point, axis=1)
     coincident = np.flatnonzero(d <= MERGE_TOLERANCE)
     line_y = point[1]
-    neighbours: set[int] = set()
+    neighbours: set[Hashable] = set()
     if coincident.size:
         # The point is a Voronoi vertex: it takes over that vertex's edges.
         v = int(coincident[0])
-        neighbours.update(int(u) for u in g.neighbors(v))
-        g.remove_node(v)
+        if v in g:
+            neighbours.update(g.neighbors(v))
+            g.remove_node(v)
     else:
         # Split the side edge the point lies on.
         for i, j, data in list(g.edges(data=True)):
-            if not data["boundary"] or not isinstance(i, int) or not isinstance(j, int):
+            if not data["boundary"]:
                 continue
-            if abs(pos[i, 1] - line_y) > EDGE_TOLERANCE or abs(pos[j, 1] - line_y) > EDGE_TOLERANCE:
+            (xi, yi), (xj, yj) = g.nodes[i]["pos"], g.nodes[j]["pos"]
+            if abs(yi - line_y) > EDGE_TOLERANCE or abs(yj - line_y) > EDGE_TOLERANCE:
                 continue
-            lo, hi = sorted((pos[i, 0], pos[j, 0]))
-            if lo - EDGE_TOLERANCE <= point[0] <= hi + EDGE_TOLERANCE:
+            if min(xi, xj) - EDGE_TOLERANCE <= point[0] <= max(xi, xj) + EDGE_TOLERANCE:
                 g.remove_edge(i, j)
                 neighbours.update((i, j))
     # The nearest vertices off the point's side, whose connection clears every threat.
@@ -331,17 +333,17 @@ def _attach(
         starts = np.repeat(point[None, :], order.size, axis=0)
         ok = segment_clear(starts, pos[order], world.threats, world.threat_radii)
         neighbours.update(int(v) for v in order[ok][:n_connect])
-    nb = np.array(sorted(neighbours), dtype=np.int64)
+    nb = sorted(neighbours, key=str)
     g.add_node(label, pos=(float(point[0]), float(point[1])))
-    if nb.size == 0:
+    if not nb:
         return
-    a = np.repeat(point[None, :], nb.size, axis=0)
-    b = pos[nb]
+    a = np.repeat(point[None, :], len(nb), axis=0)
+    b = np.array([g.nodes[v]["pos"] for v in nb], dtype=np.float64)
     clear = segment_clear(a, b, world.threats, world.threat_radii)
     length, exposure, cost = _edge_attributes(a, b, world, samples)
     for e, v in enumerate(nb):
         if clear[e]:
-            g.add_edge(label, int(v), length=float(length[e]), exposure=float(exposure[e]),
+            g.add_edge(label, v, length=float(length[e]), exposure=float(exposure[e]),
                        cost=float(cost[e]), boundary=False)
 
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from planners.plane.returns import MAX_TARGETS
+from planners.plane.returns import MAX_TEAM, max_targets
 
 __all__ = [
     "EDGE_TOLERANCE",
@@ -98,10 +98,11 @@ class PlaneWorld:
     threats : array_like, shape (T, 2)
         Threat centres inside the area, ``T >= 2``, pairwise distinct.
     targets : array_like, shape (M, 2)
-        Target positions inside the area, ``0 <= M <= MAX_TARGETS``.
+        Target positions inside the area; at most ``max_targets(N)`` (``2**19 / N``) so
+        that the team's encoded return stays exact.
     starts : array_like, shape (N, 2)
         UAV start positions on the bottom edge ``y = y_min``, strictly increasing in x
-        (the paper's ordering ``x_1 < ... < x_N``), ``N >= 1``.
+        (the paper's ordering ``x_1 < ... < x_N``), ``1 <= N <= 1024``.
     threat_radii : array_like, shape (T,), optional
         Keep-out radius of each threat, ``>= 0`` (0, the default, is a point threat).
     goals : array_like, shape (N, 2), optional
@@ -187,16 +188,17 @@ class PlaneWorld:
         put(self, "threat_radii", radii)
 
         targets = _points("targets", self.targets, allow_empty=True)
-        if targets.shape[0] > MAX_TARGETS:
-            raise _fail("targets", f"at most {MAX_TARGETS} targets (exact return encoding)")
         i = _outside(targets, area)
         if i >= 0:
             raise _fail("targets", f"target {i} at {tuple(targets[i])} lies outside the area {area}")
         put(self, "targets", targets)
 
         starts = _points("starts", self.starts, allow_empty=True)
-        if starts.shape[0] < 1:
-            raise _fail("starts", "at least one UAV start is needed")
+        if not 1 <= starts.shape[0] <= MAX_TEAM:
+            raise _fail("starts", f"between 1 and {MAX_TEAM} UAV starts are needed, got {starts.shape[0]}")
+        cap = max_targets(starts.shape[0])
+        if targets.shape[0] > cap:
+            raise _fail("targets", f"at most {cap} targets for {starts.shape[0]} UAVs (exact return encoding)")
         i = _outside(starts, area)
         if i >= 0:
             raise _fail("starts", f"start {i} at {tuple(starts[i])} lies outside the area {area}")

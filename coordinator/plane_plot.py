@@ -1,0 +1,160 @@
+"""Figures of the plane world in the style of the paper's Figures 3-5 and 9.
+
+Threats are dots (with their keep-out circle if the radius is positive), targets diamonds,
+the Voronoi graph thin grey, every candidate path faint, the chosen paths bold with their
+sensor footprint (a translucent band of width w in data units, drawn as a union of
+segment rectangles and end discs), starts and goals marked.  Uses matplotlib's Agg
+backend; the only side effect is the PNG written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import numpy.typing as npt  # noqa: E402
+from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+
+from planners.plane.candidates import VehicleCandidates  # noqa: E402
+from planners.plane.returns import decode_return  # noqa: E402
+from planners.plane.voronoi import VoronoiGraph, voronoi_graph  # noqa: E402
+from planners.plane.world import PlaneWorld  # noqa: E402
+
+__all__ = ["footprint_patches", "plot_plane"]
+
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:cyan")
+
+
+def footprint_patches(polyline: npt.ArrayLike, width: float) -> list[Polygon | Circle]:
+    """Patches whose union is the set of points within ``width / 2`` of a polyline.
+
+    Parameters
+    ----------
+    polyline : array_like, shape (m, 2)
+    width : float
+        Sensor footprint width w (km).
+
+    Returns
+    -------
+    list of matplotlib patches
+        One rectangle per segment and one disc per waypoint.
+
+    Notes
+    -----
+    O(m).  The footprint of paper Section 2, Example 2 (a target within w/2 is sensed).
+    """
+    line = np.asarray(polyline, dtype=np.float64).reshape(-1, 2)
+    r = width / 2.0
+    patches: list[Polygon | Circle] = [Circle((float(x), float(y)), r) for x, y in line]
+    for a, b in zip(line[:-1], line[1:]):
+        d = b - a
+        n = np.hypot(*d)
+        if n == 0:
+            continue
+        off = np.array([-d[1], d[0]]) / n * r
+        patches.append(Polygon([a + off, b + off, b - off, a - off], closed=True))
+    return patches
+
+
+def plot_plane(
+    world: PlaneWorld,
+    candidates: Sequence[VehicleCandidates],
+    choices: Sequence[int] | None,
+    path_png: str | Path,
+    title: str = "",
+    *,
+    graph: VoronoiGraph | None = None,
+    dpi: int = 120,
+) -> Path:
+    """Draw a plane scenario, its candidates and a chosen team plan to a PNG.
+
+    Parameters
+    ----------
+    world : PlaneWorld
+    candidates : sequence of VehicleCandidates
+        One per UAV (from :func:`planners.plane.candidates.team_candidates`).
+    choices : sequence of int or None
+        Chosen candidate index per UAV; None (or a negative entry) draws no chosen path
+        for that UAV (Figure 3/4 style).
+    path_png : str or Path
+        Output file; parent directories are created.
+    title : str
+        Figure title; the legend also gives the targets sensed and length per UAV.
+    graph : VoronoiGraph, optional
+        Reused if given, else rebuilt from `world`.
+    dpi : int
+
+    Returns
+    -------
+    Path
+        The PNG written.
+
+    Notes
+    -----
+    O(V + E + sum of candidate waypoints).  Paper Figures 3-5 and 9 (Example 2).
+    """
+    vg = graph if graph is not None else voronoi_graph(world)
+    x0, x1, y0, y1 = world.area
+    fig, ax = plt.subplots(figsize=(7.0, 7.0 * (y1 - y0) / (x1 - x0) + 0.6))
+    pos = vg.positions
+    if vg.edges.size:
+        segs = np.stack([pos[vg.edges[:, 0]], pos[vg.edges[:, 1]]], axis=1)
+        ax.add_collection(LineCollection(segs[~vg.blocked], colors="0.7", linewidths=0.6, zorder=1))
+        if np.any(vg.blocked):
+            ax.add_collection(
+                LineCollection(segs[vg.blocked], colors="0.8", linewidths=0.5, linestyles=":", zorder=1)
+            )
+    for n, cand in enumerate(candidates):
+        colour = _COLOURS[n % len(_COLOURS)]
+        if cand.k:
+            ax.add_collection(LineCollection(list(cand.waypoints), colors=colour, linewidths=0.6, alpha=0.18, zorder=2))
+    chosen = list(choices) if choices is not None else [-1] * len(candidates)
+    team_t, team_l = 0, 0.0
+    for n, (cand, i) in enumerate(zip(candidates, chosen)):
+        if i is None or i < 0 or i >= cand.k:
+            continue
+        colour = _COLOURS[n % len(_COLOURS)]
+        line = cand.waypoints[i]
+        ax.add_collection(
+            PatchCollection(footprint_patches(line, world.sensor_width), facecolor=colour, edgecolor="none",
+                            alpha=0.12, zorder=3)
+        )
+        t, length = decode_return(cand.returns[i])
+        team_t += int(t)
+        team_l += float(length)
+        ax.plot(line[:, 0], line[:, 1], color=colour, linewidth=2.2, zorder=5,
+                label=f"UAV {n + 1}: path {i}, {int(t)} targets, {float(length):.2f} km")
+        hit = cand.sensed[i]
+        ax.scatter(world.targets[hit, 0], world.targets[hit, 1], marker="D", s=46, facecolor="none",
+                   edgecolor=colour, linewidth=1.4, zorder=7)
+    if world.n_targets:
+        ax.scatter(world.targets[:, 0], world.targets[:, 1], marker="D", s=22, color="tab:red", zorder=6,
+                   label=f"targets ({world.n_targets})")
+    ax.scatter(world.threats[:, 0], world.threats[:, 1], marker="o", s=18, color="black", zorder=6,
+               label=f"threats ({world.n_threats})")
+    for (x, y), r in zip(world.threats, world.threat_radii):
+        if r > 0:
+            ax.add_patch(Circle((x, y), r, facecolor="black", alpha=0.08, edgecolor="black", linewidth=0.6, zorder=4))
+    ax.scatter(world.starts[:, 0], world.starts[:, 1], marker="^", s=60, color="tab:blue", edgecolor="black", zorder=8)
+    ax.scatter(world.goals[:, 0], world.goals[:, 1], marker="s", s=30, color="white", edgecolor="black", zorder=8)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    if any(i is not None and i >= 0 for i in chosen):
+        title = f"{title}  [team: {team_t} targets, {team_l:.2f} km]" if title else f"team: {team_t} targets"
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    out = Path(path_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return out
