@@ -2,8 +2,8 @@
 
 Threats are dots (with their keep-out circle if the radius is positive), targets diamonds,
 the Voronoi graph thin grey, every candidate path faint, the chosen paths bold with their
-sensor footprint (a translucent band of width w in data units, drawn as a union of
-segment rectangles and end discs), starts and goals marked.  Uses matplotlib's Agg
+sensor footprint (a translucent band of width w in data units: one compound path of
+segment rectangles and waypoint discs, filled once), starts and goals marked.  Uses matplotlib's Agg
 backend; the only side effect is the PNG written.
 """
 
@@ -19,48 +19,60 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import numpy.typing as npt  # noqa: E402
-from matplotlib.collections import LineCollection, PatchCollection  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.patches import Circle, PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
 
 from planners.plane.candidates import VehicleCandidates  # noqa: E402
 from planners.plane.returns import decode_return  # noqa: E402
 from planners.plane.voronoi import VoronoiGraph, voronoi_graph  # noqa: E402
 from planners.plane.world import PlaneWorld  # noqa: E402
 
-__all__ = ["footprint_patches", "plot_plane"]
+__all__ = ["footprint_path", "plot_plane"]
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:cyan")
 
 
-def footprint_patches(polyline: npt.ArrayLike, width: float) -> list[Polygon | Circle]:
-    """Patches whose union is the set of points within ``width / 2`` of a polyline.
+def footprint_path(polyline: npt.ArrayLike, width: float, *, arc_points: int = 48) -> MplPath:
+    """A compound path whose filled area is the set of points within ``width / 2`` of a polyline.
 
     Parameters
     ----------
     polyline : array_like, shape (m, 2)
     width : float
         Sensor footprint width w (km).
+    arc_points : int
+        Vertices of the polygon approximating each end disc.
 
     Returns
     -------
-    list of matplotlib patches
-        One rectangle per segment and one disc per waypoint.
+    matplotlib.path.Path
+        One disc per waypoint and one rectangle per non-degenerate segment, all
+        counter-clockwise, so that a single fill (non-zero winding) paints the union once
+        and a translucent footprint has uniform shade.
 
     Notes
     -----
-    O(m).  The footprint of paper Section 2, Example 2 (a target within w/2 is sensed).
+    O(m * arc_points).  The footprint of paper Section 2, Example 2 (a target within w/2
+    is sensed).
     """
     line = np.asarray(polyline, dtype=np.float64).reshape(-1, 2)
     r = width / 2.0
-    patches: list[Polygon | Circle] = [Circle((float(x), float(y)), r) for x, y in line]
+    ang = np.linspace(0.0, 2.0 * np.pi, arc_points, endpoint=False)
+    circle = np.column_stack([np.cos(ang), np.sin(ang)]) * r
+    polys = [circle + p for p in line]
     for a, b in zip(line[:-1], line[1:]):
         d = b - a
-        n = np.hypot(*d)
-        if n == 0:
+        n = float(np.hypot(*d))
+        if n == 0.0:
             continue
-        off = np.array([-d[1], d[0]]) / n * r
-        patches.append(Polygon([a + off, b + off, b - off, a - off], closed=True))
-    return patches
+        off = np.array([-d[1], d[0]]) / n * r  # left normal: a-off, b-off, b+off, a+off is CCW
+        polys.append(np.array([a - off, b - off, b + off, a + off]))
+    verts, codes = [], []
+    for poly in polys:
+        verts.extend(poly.tolist() + [poly[0].tolist()])
+        codes.extend([MplPath.MOVETO] + [MplPath.LINETO] * (len(poly) - 1) + [MplPath.CLOSEPOLY])
+    return MplPath(np.array(verts), np.array(codes, dtype=np.uint8))
 
 
 def plot_plane(
@@ -122,14 +134,13 @@ def plot_plane(
             continue
         colour = _COLOURS[n % len(_COLOURS)]
         line = cand.waypoints[i]
-        ax.add_collection(
-            PatchCollection(footprint_patches(line, world.sensor_width), facecolor=colour, edgecolor="none",
-                            alpha=0.12, zorder=3)
-        )
+        ax.add_patch(PathPatch(footprint_path(line, world.sensor_width), facecolor=colour, edgecolor="none",
+                               alpha=0.18, zorder=3))
         t, length = decode_return(cand.returns[i])
         team_t += int(t)
         team_l += float(length)
-        ax.plot(line[:, 0], line[:, 1], color=colour, linewidth=2.2, zorder=5,
+        # earlier UAVs drawn wider, so that shared corridors show every colour
+        ax.plot(line[:, 0], line[:, 1], color=colour, linewidth=max(1.2, 3.4 - 0.8 * n), zorder=5,
                 label=f"UAV {n + 1}: path {i}, {int(t)} targets, {float(length):.2f} km")
         hit = cand.sensed[i]
         ax.scatter(world.targets[hit, 0], world.targets[hit, 1], marker="D", s=46, facecolor="none",

@@ -401,6 +401,8 @@ def random_world(
         cand = rng.uniform((margin, margin), (width - margin, height - margin), size=(2 * n_threats, 2))
         d = np.linalg.norm(cand[:, None, :] - ends[None, :, :], axis=2).min(axis=1)
         threats = np.vstack([threats, cand[d > clearance]])
+    if threats.shape[0] < n_threats:
+        raise _fail("threats", f"could not place {n_threats} threats clear of the starts and goals")
     threats = threats[:n_threats]
     targets = rng.uniform((margin, margin), (width - margin, height - margin), size=(n_targets, 2))
     return PlaneWorld(
