@@ -1,0 +1,159 @@
+"""The thin runner that binds an :class:`~agent.protocol.AgentProtocol` to a transport.
+
+It is the only agent code that encodes, decodes and touches a
+:class:`~netsim.transport.Transport`; the same runner serves the in-memory network and
+Zenoh. Inbound (serial, on the transport's thread):
+
+* ``stage``: :class:`StageStart` begins a stage (``deadline_s`` is the stage's budget in
+  seconds from its receipt, so no clock needs to agree across machines);
+  :class:`Shutdown` ends the run.
+* ``radio``: a neighbour's message, decoded and validated (with the mission key when
+  one is set); anything malformed, forged or of the wrong kind is dropped and counted in
+  :attr:`AgentRunner.rejected` — it never reaches the protocol and never raises.
+
+Outbound: radio messages to the netsim, and on commit a :class:`Commit` to the
+coordinator and a :class:`Telemetry` with the position after the step (stamped with the
+next stage, so the netsim uses it for that stage's links).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from typing import Callable
+
+import numpy as np
+
+from netsim.errors import MessageError, TransportError
+from netsim.messages import COORDINATOR, Commit, Hello, Message, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.transport import Transport
+
+from .protocol import AgentProtocol, Committed, WakeAt
+from .rounds import Send
+
+__all__ = ["AgentRunner", "RADIO_KINDS"]
+
+#: Kinds an agent accepts on its radio inbox.
+RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack"})
+
+
+class AgentRunner:
+    """Drive one protocol from one transport.
+
+    Parameters
+    ----------
+    protocol : AgentProtocol
+    key : bytes, optional
+        Mission HMAC key; when set, every message is signed and must verify.
+    on_commit : callable, optional
+        Called with each :class:`~agent.protocol.Committed` (for tests and logs).
+
+    Attributes
+    ----------
+    rejected : Counter
+        Inbound messages refused, by reason.
+    done : bool
+        True once a Shutdown arrived.
+    """
+
+    def __init__(
+        self,
+        protocol: AgentProtocol,
+        key: bytes | None = None,
+        on_commit: Callable[[Committed], None] | None = None,
+    ) -> None:
+        self.protocol = protocol
+        self.key = key
+        self.on_commit = on_commit
+        self.transport: Transport | None = None
+        self.rejected: Counter[str] = Counter()
+        self.done = False
+        self.shutdown_reason = ""
+
+    def bind(self, transport: Transport) -> None:
+        """Attach the transport (built with :meth:`handle` as its handler)."""
+        self.transport = transport
+
+    def hello(self) -> None:
+        """Announce this agent to the coordinator (with its position as telemetry)."""
+        p = self.protocol
+        self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=os.getpid()))
+        self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=0, position=p.position))
+
+    # -- inbound -----------------------------------------------------------------------
+
+    def handle(self, channel: str, payload: bytes) -> None:
+        """Transport handler: one inbound message."""
+        if self.done or self.transport is None:
+            return
+        try:
+            msg = decode(payload, self.key)
+        except MessageError as exc:
+            self.rejected[exc.reason or "malformed"] += 1
+            return
+        now = self.transport.now()
+        if msg.mission != self.protocol.mission:
+            self.rejected["mission"] += 1
+            return
+        if channel == "stage":
+            if isinstance(msg, StageStart) and msg.sender == COORDINATOR:
+                self._emit(self.protocol.begin_stage(msg.stage, now, now + msg.deadline_s), now)
+            elif isinstance(msg, Shutdown) and msg.sender == COORDINATOR:
+                self.done = True
+                self.shutdown_reason = msg.reason
+            else:
+                self.rejected["control_kind"] += 1
+            return
+        if channel == "radio":
+            if msg.KIND not in RADIO_KINDS:
+                self.rejected["radio_kind"] += 1
+                return
+            try:
+                outputs = self.protocol.receive(msg, now)
+            except (ValueError, IndexError) as exc:
+                # A validated message that is still inconsistent with this agent's state
+                # (e.g. a forged geometry of the wrong length) must not crash the UAV.
+                self.rejected["inconsistent"] += 1
+                self.protocol.counters[f"inconsistent:{type(exc).__name__}"] += 1
+                return
+            self._emit(outputs, now)
+            return
+        self.rejected["channel"] += 1
+
+    def _tick(self) -> None:
+        if self.transport is not None and not self.done:
+            now = self.transport.now()
+            self._emit(self.protocol.tick(now), now)
+
+    # -- outbound ----------------------------------------------------------------------
+
+    def _publish(self, channel: str, msg: Message) -> None:
+        assert self.transport is not None
+        self.transport.publish(channel, encode(msg, self.key))
+
+    def _emit(self, outputs: list, now: float) -> None:
+        assert self.transport is not None
+        p = self.protocol
+        for o in outputs:
+            if isinstance(o, Send):
+                try:
+                    self.transport.send_radio(o.recipient, encode(o.message, self.key))
+                except (TransportError, MessageError):
+                    self.rejected["send_failed"] += 1
+            elif isinstance(o, Committed):
+                self._publish(
+                    "commit",
+                    Commit(
+                        mission=p.mission, sender=p.index, recipient=COORDINATOR, stage=o.stage,
+                        plan=np.asarray(o.plan, dtype=np.float64), contingency=o.contingency,
+                        detail=o.detail[:256],
+                    ),
+                )
+                self._publish(
+                    "telemetry",
+                    Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
+                )
+                if self.on_commit is not None:
+                    self.on_commit(o)
+            elif isinstance(o, WakeAt):
+                self.transport.call_later(max(0.0, o.at - now), self._tick)

@@ -1,0 +1,122 @@
+"""A whole mission in one process on the in-memory network (virtual time).
+
+The identical agent protocol and runner code as the real multi-process mission, bound
+to :class:`netsim.memory.MemoryNetwork` instead of Zenoh: deterministic and fast enough
+for thousands of stages in tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from agent.protocol import AgentProtocol
+from agent.runner import AgentRunner
+from agent.sensor import LatticeSensor
+from agent.world import LatticeWorld
+from netsim.faults import FaultSchedule
+from netsim.memory import MemoryNetwork
+from netsim.transport import Node
+from planners import LatticeSpec
+
+from .stage_clock import StageClock, StageRecord
+
+__all__ = ["MemoryMissionResult", "run_lattice_memory_mission"]
+
+
+@dataclass
+class MemoryMissionResult:
+    """Outcome of an in-memory mission.
+
+    Attributes
+    ----------
+    trajectory : ndarray of int64, shape (stages + 1, N)
+        Lateral positions per stage, row 0 the start.
+    records : list of StageRecord
+    netsim : dict
+        The netsim's statistics (counters per stage and link, faults applied, rejections).
+    agents : list of dict
+        Per agent: protocol counters and runner rejections.
+    virtual_time_s : float
+    """
+
+    trajectory: np.ndarray
+    records: list[StageRecord]
+    netsim: dict
+    agents: list[dict]
+    virtual_time_s: float
+
+
+def run_lattice_memory_mission(
+    *,
+    spec: LatticeSpec,
+    field: np.ndarray,
+    x_min: int,
+    positions: np.ndarray,
+    algorithm: str,
+    stages: int,
+    comm_range: float,
+    mission: str = "memory",
+    faults: FaultSchedule | None = None,
+    seed: int = 0,
+    latency_s: float = 1e-4,
+    budget_s: float = 1.0,
+    key: bytes | None = None,
+    on_stage: Callable[[StageRecord], None] | None = None,
+) -> MemoryMissionResult:
+    """Fly a lattice mission with one :class:`AgentProtocol` per UAV on a memory network.
+
+    Parameters
+    ----------
+    spec : LatticeSpec
+    field : ndarray of float64, shape (rows, W)
+        The true field (each agent senses only its window of it).
+    x_min : int
+    positions : ndarray of int, shape (N,)
+    algorithm : {"optimal", "best-leader", "best-paths"}
+    stages : int
+    comm_range : float
+        Radio range (lateral distance).
+    faults : FaultSchedule, optional
+    seed : int
+        Seed of the link model (loss, jitter).
+    latency_s : float
+        One network hop in virtual seconds.
+    budget_s : float
+        Stage deadline in virtual seconds.
+    key : bytes, optional
+        Mission HMAC key.
+    on_stage : callable, optional
+
+    Returns
+    -------
+    MemoryMissionResult
+    """
+    pos = np.asarray(positions, dtype=np.int64)
+    n = pos.shape[0]
+    net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric="lateral", faults=faults,
+                        seed=seed, latency=latency_s, key=key)
+    runners = []
+    for i in range(n):
+        world = LatticeWorld(spec, LatticeSensor(field, x_min, spec))
+        proto = AgentProtocol(index=i, n_agents=n, algorithm=algorithm, world=world,
+                              position=np.array([float(pos[i])]), mission=mission)
+        runner = AgentRunner(proto, key=key)
+        runner.bind(net.attach(Node.agent(i), runner.handle))
+        runners.append(runner)
+    clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos[:, None].astype(float),
+                       lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,
+                       on_stage=on_stage)
+    clock.bind(net.attach(Node.coordinator(), clock.handle))
+    for r in runners:
+        r.hello()
+    net.run_until_idle()
+    clock.start()
+    net.run_until_idle()
+    traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
+    agents = [
+        {"counters": dict(r.protocol.counters), "rejected": dict(r.rejected)} for r in runners
+    ]
+    return MemoryMissionResult(traj, clock.records, net.stats(), agents, net.now())

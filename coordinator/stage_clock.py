@@ -1,0 +1,215 @@
+"""The stage clock: the coordinator's side of a mission, bound to any transport.
+
+It starts each stage (:class:`StageStart` with the stage's budget), collects every
+agent's :class:`Commit`, and records the true trajectory: an agent's UAV moves to row 0
+of what it committed; an agent that committed nothing by the coordinator's deadline
+(crashed, or cut off) is flown on its contingency by its autopilot — the rest of its
+last committed plan, then straight flight — exactly as the agent itself would.
+
+Timing: as fast as possible (the next stage starts when every agent has committed) or
+every ``period_s`` seconds; either way a stage ends at the latest ``budget_s + grace_s``
+after it started.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from netsim.errors import MessageError
+from netsim.messages import COORDINATOR, Commit, Hello, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.transport import Transport
+
+__all__ = ["StageRecord", "StageClock"]
+
+
+@dataclass
+class StageRecord:
+    """What happened in one stage.
+
+    Attributes
+    ----------
+    stage : int
+    started_at, finished_at : float
+        Transport time (seconds) of the StageStart and of the stage's end.
+    last_commit_at : float or None
+        Time of the last commit received for this stage.
+    plans : dict of int to ndarray (L, D)
+        Committed plan per agent (including contingencies the coordinator assumed).
+    contingency : dict of int to bool
+        Whether each agent flew its contingency (reported by the agent, or assumed).
+    missing : list of int
+        Agents whose commit never arrived.
+    detail : dict of int to str
+    """
+
+    stage: int
+    started_at: float
+    finished_at: float | None = None
+    last_commit_at: float | None = None
+    plans: dict[int, np.ndarray] = field(default_factory=dict)
+    contingency: dict[int, bool] = field(default_factory=dict)
+    missing: list[int] = field(default_factory=list)
+    detail: dict[int, str] = field(default_factory=dict)
+
+
+class StageClock:
+    """Coordinator state machine for ``stages`` stages of ``n_agents`` agents.
+
+    Parameters
+    ----------
+    mission : str
+    n_agents : int
+    stages : int
+    initial : ndarray, shape (N, D)
+        Start positions.
+    lookahead : int
+    budget_s : float
+        Each stage's deadline for the agents, seconds from its start.
+    grace_s : float
+        Extra time the coordinator waits for late commits.
+    period_s : float, optional
+        Fixed stage period (wall or virtual clock); default: as fast as possible.
+    key : bytes, optional
+        Mission HMAC key.
+    on_stage : callable, optional
+        Called with each finished :class:`StageRecord` (progress bars).
+    """
+
+    def __init__(
+        self,
+        *,
+        mission: str,
+        n_agents: int,
+        stages: int,
+        initial: np.ndarray,
+        lookahead: int,
+        budget_s: float,
+        grace_s: float = 0.0,
+        period_s: float | None = None,
+        key: bytes | None = None,
+        on_stage: Callable[[StageRecord], None] | None = None,
+    ) -> None:
+        self.mission = mission
+        self.n = n_agents
+        self.stages = stages
+        self.budget_s = budget_s
+        self.grace_s = grace_s
+        self.period_s = period_s
+        self.key = key
+        self.on_stage = on_stage
+        init = np.asarray(initial, dtype=np.float64)
+        self.trajectory: list[np.ndarray] = [init.reshape(n_agents, -1).copy()]
+        dim = self.trajectory[0].shape[1]
+        # The autopilot's contingency per agent: initially straight flight.
+        self.contingency = [np.repeat(self.trajectory[0][n : n + 1], lookahead, axis=0) for n in range(n_agents)]
+        self.records: list[StageRecord] = []
+        self.hellos: dict[int, int] = {}
+        self.rejected: Counter[str] = Counter()
+        self.transport: Transport | None = None
+        self.done = False
+        self.current: StageRecord | None = None
+        self._timer = None
+        self._dim = dim
+
+    def bind(self, transport: Transport) -> None:
+        """Attach the transport (built with :meth:`handle` as its handler)."""
+        self.transport = transport
+
+    # -- control -----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Begin stage 0 now."""
+        self._begin(0)
+
+    def shutdown(self, reason: str = "mission complete") -> None:
+        """Tell every agent to stop."""
+        assert self.transport is not None
+        self.transport.publish("stage", encode(Shutdown(mission=self.mission, sender=COORDINATOR, reason=reason), self.key))
+        self.done = True
+
+    def _begin(self, k: int) -> None:
+        assert self.transport is not None
+        now = self.transport.now()
+        self.current = StageRecord(k, now)
+        msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s)
+        self.transport.publish("stage", encode(msg, self.key))
+        self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
+
+    def _deadline(self, k: int) -> None:
+        if self.current is not None and self.current.stage == k and self.current.finished_at is None:
+            self._finish()
+
+    def _finish(self) -> None:
+        assert self.transport is not None and self.current is not None
+        rec = self.current
+        rec.finished_at = self.transport.now()
+        if self._timer is not None:
+            self._timer.cancel()
+        nxt = np.empty((self.n, self._dim))
+        for n in range(self.n):
+            if n not in rec.plans:
+                rec.missing.append(n)
+                rec.plans[n] = self.contingency[n]
+                rec.contingency[n] = True
+                rec.detail[n] = "no commit: autopilot flew the contingency"
+            plan = rec.plans[n]
+            nxt[n] = plan[0]
+            self.contingency[n] = np.concatenate([plan[1:], plan[-1:]], axis=0)
+        self.trajectory.append(nxt)
+        self.records.append(rec)
+        self.current = None
+        if self.on_stage is not None:
+            self.on_stage(rec)
+        k = rec.stage + 1
+        if k >= self.stages:
+            self.shutdown()
+            return
+        if self.period_s is None:
+            self._begin(k)
+        else:
+            delay = max(0.0, rec.started_at + self.period_s - self.transport.now())
+            self.transport.call_later(delay, lambda: self._begin(k))
+
+    # -- inbound -----------------------------------------------------------------------
+
+    def handle(self, channel: str, payload: bytes) -> None:
+        """Transport handler."""
+        try:
+            msg = decode(payload, self.key)
+        except MessageError as exc:
+            self.rejected[exc.reason or "malformed"] += 1
+            return
+        if msg.mission != self.mission or not 0 <= msg.sender < self.n:
+            self.rejected["sender"] += 1
+            return
+        if channel == "hello" and isinstance(msg, Hello):
+            self.hellos[msg.sender] = msg.pid
+        elif channel == "commit" and isinstance(msg, Commit):
+            self._on_commit(msg)
+        elif channel == "telemetry" and isinstance(msg, Telemetry):
+            pass  # the netsim uses telemetry; the coordinator trusts commits for the record
+        else:
+            self.rejected["kind"] += 1
+
+    def _on_commit(self, msg: Commit) -> None:
+        rec = self.current
+        if rec is None or msg.stage != rec.stage:
+            self.rejected["late_commit"] += 1
+            return
+        if msg.sender in rec.plans:
+            self.rejected["duplicate_commit"] += 1
+            return
+        if msg.plan.shape[1] != self._dim or msg.plan.shape[0] < 1:
+            self.rejected["bad_plan"] += 1
+            return
+        assert self.transport is not None
+        rec.plans[msg.sender] = msg.plan
+        rec.contingency[msg.sender] = msg.contingency
+        rec.detail[msg.sender] = msg.detail
+        rec.last_commit_at = self.transport.now()
+        if len(rec.plans) == self.n:
+            self._finish()

@@ -1,0 +1,123 @@
+"""The decentralised protocols against the centralised planners, on the in-memory network.
+
+Fault-free, every protocol must reproduce the centralised receding-horizon run exactly,
+stage by stage, with the documented number of radio messages per stage.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coordinator.memory_mission import run_lattice_memory_mission
+from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
+
+MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 3}
+
+
+def random_mission(seed: int):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 9))
+    L = int(rng.integers(1, 6))
+    stages = int(rng.integers(2, 5))
+    controls = (-2, -1, 0, 1, 2) if rng.random() < 0.8 else (-1, 0, 1)
+    spec = LatticeSpec(controls=controls, lookahead=L, min_separation=1, max_separation=int(rng.integers(3, 7)))
+    width = n * spec.max_separation + int(rng.integers(0, 8))
+    field = np.round(rng.normal(size=(stages + L + 1, width)) * 64) / 64
+    gaps = rng.integers(spec.min_separation + 1, spec.max_separation, size=n - 1)
+    x0 = int(rng.integers(0, max(1, width - int(gaps.sum()))))
+    pos = np.concatenate([[x0], x0 + np.cumsum(gaps)]).astype(np.int64)
+    return spec, field, pos, stages
+
+
+def centralised(spec, field, pos, algorithm, stages):
+    traj = [pos.copy()]
+    for k in range(stages):
+        window = FieldWindow(0, field[k + 1 : k + 1 + spec.lookahead])
+        traj.append(plan_lattice_with_fallback(spec, window, traj[-1], algorithm).paths[:, 0])
+    return np.stack(traj)
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
+@pytest.mark.parametrize("block", range(4))
+def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
+    fallbacks = 0
+    for seed in range(block * 55, (block + 1) * 55):  # 220 scenarios per protocol
+        spec, field, pos, stages = random_mission(seed)
+        result = run_lattice_memory_mission(
+            spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm,
+            stages=stages, comm_range=spec.max_separation,
+        )
+        expected = centralised(spec, field, pos, algorithm, stages)
+        assert np.array_equal(result.trajectory, expected), f"seed {seed}"
+        assert not any(any(r.contingency.values()) for r in result.records), f"seed {seed}"
+        n = pos.shape[0]
+        fell_back = sum(a["counters"].get("fallback", 0) for a in result.agents)
+        fallbacks += fell_back
+        per_stage = result.netsim["per_stage"]
+        totals = result.netsim["totals"]
+        assert totals["dropped_range"] == totals["dropped_fault"] == 0
+        if not fell_back:
+            for k in range(stages):
+                assert per_stage[str(k)]["sent"] == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
+                assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
+    if algorithm == "optimal":
+        assert fallbacks == 0
+
+
+def test_fallback_round_matches_centralised_fallback() -> None:
+    """Where a heuristic finds nothing feasible, the team falls back to the exact optimum.
+
+    Small fields whose edges trap waves of best leader / sets of optimal best path.
+    """
+    found = 0
+    for seed in range(600):
+        rng = np.random.default_rng(seed)
+        n, L = int(rng.integers(2, 4)), int(rng.integers(1, 4))
+        spec = LatticeSpec(lookahead=L, min_separation=1, max_separation=int(rng.integers(3, 6)))
+        width = int(rng.integers(6, 16))
+        field = np.round(rng.normal(size=(L + 2, width)) * 8) / 8
+        gaps = rng.integers(spec.min_separation + 1, spec.max_separation, size=n - 1)
+        x0 = int(rng.integers(0, max(1, width - int(gaps.sum()))))
+        pos = np.concatenate([[x0], x0 + np.cumsum(gaps)]).astype(np.int64)
+        if pos[-1] >= width:
+            continue
+        for algorithm in ("best-leader", "best-paths"):
+            window = FieldWindow(0, field[1 : 1 + L])
+            plan = plan_lattice_with_fallback(spec, window, pos, algorithm)
+            if plan.fallback != "optimal":
+                continue
+            found += 1
+            result = run_lattice_memory_mission(
+                spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm, stages=1,
+                comm_range=spec.max_separation,
+            )
+            assert np.array_equal(result.trajectory[1], plan.paths[:, 0]), f"seed {seed} {algorithm}"
+            assert sum(a["counters"].get("fallback", 0) for a in result.agents) == n
+            assert not any(result.records[0].contingency.values())
+    assert found >= 3, "too few fallback cases found: widen the search"
+
+
+def test_run_twice_is_identical() -> None:
+    spec, field, pos, stages = random_mission(3)
+    a = run_lattice_memory_mission(spec=spec, field=field, x_min=0, positions=pos, algorithm="best-leader",
+                                   stages=stages, comm_range=spec.max_separation)
+    b = run_lattice_memory_mission(spec=spec, field=field, x_min=0, positions=pos, algorithm="best-leader",
+                                   stages=stages, comm_range=spec.max_separation)
+    assert np.array_equal(a.trajectory, b.trajectory)
+    assert a.netsim == b.netsim
+    assert a.virtual_time_s == b.virtual_time_s
+
+
+def test_short_radio_range_drops_are_counted_and_mission_finishes() -> None:
+    spec = LatticeSpec(lookahead=3, min_separation=1, max_separation=5)
+    rng = np.random.default_rng(5)
+    field = np.round(rng.normal(size=(12, 40)) * 64) / 64
+    pos = np.array([5, 9, 13, 17])
+    result = run_lattice_memory_mission(spec=spec, field=field, x_min=0, positions=pos, algorithm="optimal",
+                                        stages=6, comm_range=3.0)
+    assert result.trajectory.shape == (7, 4)
+    assert result.netsim["totals"]["dropped_range"] > 0
+    # Every agent either decided or flew its contingency each stage; spacing stays in the band.
+    gaps = np.diff(result.trajectory, axis=1)
+    assert ((gaps > spec.min_separation) & (gaps < spec.max_separation)).all()
