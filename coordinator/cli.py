@@ -1,0 +1,266 @@
+"""The ``coopsearch`` command line: a registry of subcommands.
+
+Each subcommand is a :class:`Command`: a name, a one-line help, a ``configure`` function
+that adds its arguments to an :mod:`argparse` sub-parser, and a ``run`` function that
+takes the parsed arguments and returns the exit status. ``run`` may be given as a
+``"module:function"`` string, imported only when that subcommand runs, so heavy
+dependencies of one subcommand (Zenoh for ``mission``) never slow down the others.
+
+Adding a subcommand (``mission``, ``netsim``, ``agent``, ``fault``, ...): write a module
+whose top level imports nothing heavy and defines ``COMMANDS = [Command(...), ...]``, and
+add the module's dotted name to :data:`COMMAND_MODULES`. ``run`` raises
+:class:`~coordinator.errors.CoordinatorError` subclasses for bad input or infeasibility;
+:func:`main` turns them into one line on stderr and the class's exit status.
+
+Exit statuses: 0 success, 2 bad input (including bad command lines), 3 no feasible plan,
+130 interrupted (Ctrl-C), 1 any other refusal by the coordinator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NoReturn
+
+from planners import ALGORITHMS
+
+from . import report
+from .errors import CoordinatorError, InfeasibleError, ScenarioError
+from .problems import load_problem, solve
+from .progress import Progress
+from .scenario import Scenario, load_builtin_scenario, load_scenario
+from .simulate import SimulationResult, simulate
+
+__all__ = ["Command", "COMMAND_MODULES", "commands", "register", "build_parser", "main", "DEMO_ALGORITHMS", "DEMO_SCENARIO"]
+
+#: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+#: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
+DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))
+
+#: The built-in scenario ``coopsearch demo`` flies.
+DEMO_SCENARIO: str = "example1"
+
+Runner = Callable[[argparse.Namespace], int]
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand.
+
+    Attributes
+    ----------
+    name : str
+        As typed on the command line.
+    help : str
+        One line, shown by ``coopsearch --help``.
+    configure : callable
+        ``configure(parser)`` adds the subcommand's arguments.
+    run : callable or str
+        ``run(args) -> int``, or ``"package.module:function"`` resolved on first use.
+    """
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Runner | str
+
+    def runner(self) -> Runner:
+        """The ``run`` function, importing its module if it was given by name."""
+        if callable(self.run):
+            return self.run
+        module, _, func = self.run.partition(":")
+        return getattr(importlib.import_module(module), func)
+
+
+_REGISTRY: dict[str, Command] = {}
+
+
+def register(command: Command) -> Command:
+    """Add a subcommand to the registry (names must be unique)."""
+    if command.name in _REGISTRY:
+        raise ValueError(f"subcommand {command.name!r} is already registered")
+    _REGISTRY[command.name] = command
+    return command
+
+
+def commands() -> dict[str, Command]:
+    """Every registered subcommand, built-in ones first, then :data:`COMMAND_MODULES`' ones."""
+    for module in COMMAND_MODULES:
+        for cmd in getattr(importlib.import_module(module), "COMMANDS", ()):
+            if cmd.name not in _REGISTRY:
+                register(cmd)
+    return dict(_REGISTRY)
+
+
+class _UsageError(Exception):
+    """A bad command line, reported as one line (argparse would print usage and a message)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # noqa: D102 - argparse hook
+        raise _UsageError(f"{self.prog}: {message} (see {self.prog.split()[0]} --help)")
+
+
+def positive_int(text: str) -> int:
+    """``argparse`` type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def add_algorithm_argument(parser: argparse.ArgumentParser, choices: Sequence[str] = ALGORITHMS) -> None:
+    """``--algorithm`` with the planners' names (default ``optimal``)."""
+    parser.add_argument(
+        "--algorithm", "-a", choices=tuple(choices), default="optimal", help="planner (default: %(default)s)"
+    )
+
+
+def add_json_argument(parser: argparse.ArgumentParser) -> None:
+    """``--json``: one JSON object on stdout instead of tables (and no progress bar)."""
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
+
+
+# --- built-in subcommands ------------------------------------------------------------
+
+
+def _configure_plan(p: argparse.ArgumentParser) -> None:
+    p.add_argument("problem", metavar="PROBLEM.json", help="a lattice or candidates problem (docs/formats.md)")
+    add_algorithm_argument(p)
+    add_json_argument(p)
+
+
+def _configure_simulate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="a lattice scenario (docs/formats.md)")
+    add_algorithm_argument(p)
+    p.add_argument("--stages", type=positive_int, metavar="K", help="override [mission] stages")
+    add_json_argument(p)
+
+
+def _configure_demo(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--stages", type=positive_int, metavar="K", help="stages to fly (default: the scenario's)")
+    add_json_argument(p)
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    problem = load_problem(args.problem)
+    plan = solve(problem, args.algorithm)
+    print(report.dumps(report.plan_json(plan, problem)) if args.json else report.format_plan(plan, problem))
+    return 0
+
+
+def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, label: str = "") -> SimulationResult:
+    stages = scenario.mission.stages  # type: ignore[union-attr]
+    # The bar goes to stderr and only on a terminal; --json output is never decorated.
+    with Progress(stages, label or f"simulate {algorithm}", enabled=None if not json_out else False) as bar:
+        return simulate(scenario, algorithm, on_stage=lambda rec: bar.advance())
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario, stages=args.stages)
+    if scenario.world != "lattice":
+        # Plane scenarios (issue 3) plug in here, dispatching on scenario.world.
+        raise ScenarioError(f"{scenario.world} scenarios are not supported by simulate yet", source=scenario.source)
+    result = _simulate_lattice(scenario, args.algorithm, json_out=args.json)
+    print(report.dumps(result.to_json()) if args.json else report.format_simulation(result, scenario))
+    return 0
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    scenario = load_builtin_scenario(DEMO_SCENARIO, stages=args.stages)
+    results = {
+        alg: _simulate_lattice(scenario, alg, json_out=args.json, label=f"demo {alg:<12}") for alg in DEMO_ALGORITHMS
+    }
+    if args.json:
+        print(report.dumps({"scenario": DEMO_SCENARIO, "runs": [r.to_json() for r in results.values()]}))
+    else:
+        print(report.format_demo(scenario, results))
+    return 0
+
+
+register(Command("plan", "plan one stage of a problem file", _configure_plan, _run_plan))
+register(
+    Command(
+        "simulate",
+        "fly a scenario centrally, replanning every stage",
+        _configure_simulate,
+        _run_simulate,
+    )
+)
+register(
+    Command(
+        "demo",
+        "fly the paper's Example 1 (7 UAVs, L = 5) with every fast algorithm and compare",
+        _configure_demo,
+        _run_demo,
+    )
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with one sub-parser per registered :class:`Command`."""
+    parser = _Parser(
+        prog="coopsearch",
+        description="Cooperative search by a UAV team (Beard & McLain, CDC 2003).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for cmd in commands().values():
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        cmd.configure(p)
+        p.set_defaults(_command=cmd)
+    return parser
+
+
+def _fail(prefix: str, message: str) -> None:
+    print(f"coopsearch: {prefix}: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``coopsearch`` with ``argv`` (default ``sys.argv[1:]``); return the exit status.
+
+    Never lets a traceback escape for bad input, infeasibility or Ctrl-C: those end with
+    one line on stderr. Unexpected exceptions (bugs) propagate.
+    """
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # --help / --version
+            return int(exc.code or 0)
+        return int(args._command.runner()(args))
+    except _UsageError as exc:
+        _fail("error", str(exc))
+        return 2
+    except InfeasibleError as exc:
+        _fail("no feasible plan", str(exc))
+        return exc.exit_status
+    except ScenarioError as exc:
+        _fail("error", str(exc))
+        return exc.exit_status
+    except CoordinatorError as exc:
+        _fail("error", str(exc))
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("\ncoopsearch: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head`); silence the flush at exit as Python's docs advise.
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
