@@ -1,0 +1,404 @@
+"""Fault specifications for the radio: what can go wrong, where and when (pure data, no I/O).
+
+A schedule file is TOML with one ``[[fault]]`` table per fault::
+
+    [[fault]]
+    kind = "link_down"        # required, see below
+    a = 2                     # link endpoints (agent indices)
+    b = 3
+    bidirectional = true      # default; false: only messages a -> b are affected
+    from_stage = 5            # window, all bounds optional and combined with AND:
+    until_stage = 9           #   from_stage <= stage < until_stage (half-open)
+    # from_time = 1.5         #   from_time <= t < until_time, seconds since mission start
+    # until_time = 4.0
+    name = "ld23"             # optional label (live ``clear`` ends faults by name)
+
+Kinds and their own keys:
+
+``link_down``   ``a``, ``b``, ``bidirectional`` - every message on the link is dropped.
+``partition``   ``groups = [[0, 1], [2, 3, 4]]`` - messages between groups are dropped; agents
+                not listed form one further group together.
+``loss``        ``p`` - each message is lost with probability p.
+``burst_loss``  Gilbert-Elliott: ``p_enter`` (good -> bad per message), ``p_exit`` (bad -> good),
+                ``loss_good`` (default 0), ``loss_bad`` (default 1).
+``delay``       ``delay_s``, ``jitter_s`` (default 0): extra delay ``delay_s + U(0, jitter_s)``.
+``duplicate``   ``p``, ``gap_s`` (default 0): with probability p a second copy follows after gap_s.
+``reorder``     ``p``, ``max_delay_s``: with probability p a message is held ``U(0, max_delay_s)``
+                so that later messages overtake it.
+``crash``       ``agent``: its process is killed for the window (restart at its end, if bounded);
+                the radio drops everything to and from it meanwhile. Killing the process is the
+                coordinator's job (:meth:`FaultSchedule.crashes`).
+
+``loss``, ``burst_loss``, ``delay``, ``duplicate`` and ``reorder`` apply to every link unless
+``a`` and ``b`` are given. Errors raise :class:`~netsim.errors.FaultError` naming the bad key,
+e.g. ``fault[2].p: must be a probability in [0, 1], got 1.5``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from os import PathLike
+from typing import Any, ClassVar, Iterator, Mapping
+
+from .errors import FaultError
+
+__all__ = [
+    "Window",
+    "Fault",
+    "LinkDown",
+    "Partition",
+    "Loss",
+    "BurstLoss",
+    "Delay",
+    "Duplicate",
+    "Reorder",
+    "Crash",
+    "FAULT_KINDS",
+    "FaultSchedule",
+    "fault_from_dict",
+]
+
+
+@dataclass(frozen=True)
+class Window:
+    """When a fault is active: every given bound must hold (half-open intervals)."""
+
+    from_stage: int | None = None
+    until_stage: int | None = None
+    from_time: float | None = None
+    until_time: float | None = None
+
+    def active(self, stage: int, now: float) -> bool:
+        """Whether the window contains ``stage`` and time ``now`` (s since mission start)."""
+        return ((self.from_stage is None or stage >= self.from_stage)
+                and (self.until_stage is None or stage < self.until_stage)
+                and (self.from_time is None or now >= self.from_time)
+                and (self.until_time is None or now < self.until_time))
+
+    @property
+    def stage_aligned(self) -> bool:
+        """Whether the window is bounded by stages only (starts and ends at stage boundaries)."""
+        return self.from_time is None and self.until_time is None
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Base of every fault: a window and an optional name; ``a``/``b`` select one link."""
+
+    KIND: ClassVar[str] = ""
+    DROPS: ClassVar[bool] = False  # deterministic drop (reason "fault") when it matches
+
+    window: Window = field(default_factory=Window)
+    name: str = ""
+    a: int | None = None
+    b: int | None = None
+    bidirectional: bool = True
+
+    def matches(self, src: int, dst: int) -> bool:
+        """Whether a message ``src -> dst`` is subject to this fault."""
+        if self.a is None:
+            return True
+        return (src == self.a and dst == self.b) or (
+            self.bidirectional and src == self.b and dst == self.a)
+
+    def agents(self) -> set[int]:
+        """Agent indices this fault names (for validation against the team size)."""
+        return {x for x in (self.a, self.b) if x is not None}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fault as a JSON-able dict in schedule-file form (for reports)."""
+        d: dict[str, Any] = {"kind": self.KIND}
+        for k, v in asdict(self).items():
+            if k == "window":
+                d.update({wk: wv for wk, wv in v.items() if wv is not None})
+            elif v is not None and not (k == "name" and v == ""):
+                d[k] = [sorted(g) for g in v] if k == "groups" else v
+        if self.a is None:
+            d.pop("bidirectional", None)
+        return d
+
+
+@dataclass(frozen=True)
+class LinkDown(Fault):
+    """The link a-b (or only a -> b) is down."""
+
+    KIND: ClassVar[str] = "link_down"
+    DROPS: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Partition(Fault):
+    """The team is split into groups; no message crosses between groups."""
+
+    KIND: ClassVar[str] = "partition"
+    DROPS: ClassVar[bool] = True
+    groups: tuple[frozenset[int], ...] = ()
+
+    def _group(self, agent: int) -> int:
+        for i, g in enumerate(self.groups):
+            if agent in g:
+                return i
+        return -1  # the unlisted agents form one group of their own
+
+    def matches(self, src: int, dst: int) -> bool:
+        return self._group(src) != self._group(dst)
+
+    def agents(self) -> set[int]:
+        return set().union(*self.groups) if self.groups else set()
+
+
+@dataclass(frozen=True)
+class Loss(Fault):
+    """Independent loss with probability ``p``."""
+
+    KIND: ClassVar[str] = "loss"
+    p: float = 0.0
+
+
+@dataclass(frozen=True)
+class BurstLoss(Fault):
+    """Gilbert-Elliott bursty loss: a two-state Markov chain per link, stepped per message."""
+
+    KIND: ClassVar[str] = "burst_loss"
+    p_enter: float = 0.0
+    p_exit: float = 1.0
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+
+
+@dataclass(frozen=True)
+class Delay(Fault):
+    """Extra delay ``delay_s + U(0, jitter_s)``."""
+
+    KIND: ClassVar[str] = "delay"
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Duplicate(Fault):
+    """With probability ``p`` the message is delivered twice, the copy ``gap_s`` later."""
+
+    KIND: ClassVar[str] = "duplicate"
+    p: float = 0.0
+    gap_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Reorder(Fault):
+    """With probability ``p`` the message is held ``U(0, max_delay_s)``, so later ones pass it."""
+
+    KIND: ClassVar[str] = "reorder"
+    p: float = 0.0
+    max_delay_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Crash(Fault):
+    """Agent ``agent`` is down for the window; the radio drops its traffic both ways."""
+
+    KIND: ClassVar[str] = "crash"
+    DROPS: ClassVar[bool] = True
+    agent: int = 0
+
+    def matches(self, src: int, dst: int) -> bool:
+        return src == self.agent or dst == self.agent
+
+    def agents(self) -> set[int]:
+        return {self.agent}
+
+
+FAULT_KINDS: dict[str, type[Fault]] = {
+    c.KIND: c for c in (LinkDown, Partition, Loss, BurstLoss, Delay, Duplicate, Reorder, Crash)
+}
+
+# kind -> {key: (parser, required)}; parsers raise ValueError with the message after the key.
+_WINDOW_KEYS = ("from_stage", "until_stage", "from_time", "until_time")
+
+
+def _int(v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValueError(f"must be an integer, got {v!r}")
+    return v
+
+
+def _index(v: Any) -> int:
+    v = _int(v)
+    if v < 0:
+        raise ValueError(f"must be an agent index >= 0, got {v}")
+    return v
+
+
+def _nonneg(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"must be a finite number >= 0, got {v!r}")
+    return float(v)
+
+
+def _prob(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1:
+        raise ValueError(f"must be a probability in [0, 1], got {v!r}")
+    return float(v)
+
+
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError(f"must be true or false, got {v!r}")
+    return v
+
+
+def _name(v: Any) -> str:
+    if not isinstance(v, str) or len(v) > 64:
+        raise ValueError(f"must be a string of at most 64 characters, got {v!r}")
+    return v
+
+
+def _groups(v: Any) -> tuple[frozenset[int], ...]:
+    if not isinstance(v, list) or not v or not all(isinstance(g, list) and g for g in v):
+        raise ValueError("must be a non-empty list of non-empty lists of agent indices")
+    groups = tuple(frozenset(_index(x) for x in g) for g in v)
+    if sum(len(g) for g in groups) != len(set().union(*groups)):
+        raise ValueError("groups must be disjoint")
+    return groups
+
+
+_LINK = {"a": (_index, False), "b": (_index, False), "bidirectional": (_bool, False)}
+_KEYS: dict[str, dict[str, tuple[Any, bool]]] = {
+    "link_down": {"a": (_index, True), "b": (_index, True), "bidirectional": (_bool, False)},
+    "partition": {"groups": (_groups, True)},
+    "loss": {**_LINK, "p": (_prob, True)},
+    "burst_loss": {**_LINK, "p_enter": (_prob, True), "p_exit": (_prob, True),
+                   "loss_good": (_prob, False), "loss_bad": (_prob, False)},
+    "delay": {**_LINK, "delay_s": (_nonneg, True), "jitter_s": (_nonneg, False)},
+    "duplicate": {**_LINK, "p": (_prob, True), "gap_s": (_nonneg, False)},
+    "reorder": {**_LINK, "p": (_prob, True), "max_delay_s": (_nonneg, True)},
+    "crash": {"agent": (_index, True)},
+}
+_COMMON = {"kind": (None, True), "name": (_name, False),
+           "from_stage": (_index, False), "until_stage": (_index, False),
+           "from_time": (_nonneg, False), "until_time": (_nonneg, False)}
+
+
+def fault_from_dict(d: Mapping[str, Any], where: str = "fault",
+                    n_agents: int | None = None) -> Fault:
+    """Build one fault from its schedule-file table.
+
+    Parameters
+    ----------
+    d : mapping
+        The table, e.g. ``{"kind": "loss", "p": 0.3, "from_stage": 2}``.
+    where : str
+        Prefix for error messages (``fault[3]``).
+    n_agents : int, optional
+        Team size; agent indices must be below it.
+
+    Raises
+    ------
+    FaultError
+        Naming the bad key.
+    """
+    if not isinstance(d, Mapping):
+        raise FaultError(f"{where}: must be a table, got {type(d).__name__}")
+    kind = d.get("kind")
+    if not isinstance(kind, str):
+        raise FaultError(f"{where}.kind: required, one of {sorted(FAULT_KINDS)}")
+    kind = kind.replace("-", "_")
+    if kind not in FAULT_KINDS:
+        raise FaultError(f"{where}.kind: unknown kind {kind!r}, expected one of "
+                         f"{sorted(FAULT_KINDS)}")
+    allowed = {**_COMMON, **_KEYS[kind]}
+    values: dict[str, Any] = {}
+    for key, raw in d.items():
+        if key not in allowed:
+            raise FaultError(f"{where}.{key}: unknown key for kind {kind!r} "
+                             f"(allowed: {', '.join(sorted(allowed))})")
+        parser = allowed[key][0]
+        if parser is not None:
+            try:
+                values[key] = parser(raw)
+            except ValueError as exc:
+                raise FaultError(f"{where}.{key}: {exc}") from exc
+    for key, (_, required) in allowed.items():
+        if required and key not in d:
+            raise FaultError(f"{where}.{key}: required for kind {kind!r}")
+    if ("a" in values) != ("b" in values):
+        raise FaultError(f"{where}.{'b' if 'a' in values else 'a'}: a and b go together")
+    if "a" in values and values["a"] == values["b"]:
+        raise FaultError(f"{where}.b: a link needs two different agents")
+    for lo, hi in (("from_stage", "until_stage"), ("from_time", "until_time")):
+        if lo in values and hi in values and values[hi] <= values[lo]:
+            raise FaultError(f"{where}.{hi}: must be greater than {lo}")
+    window = Window(**{k: values.pop(k) for k in _WINDOW_KEYS if k in values})
+    fault = FAULT_KINDS[kind](window=window, **values)
+    if n_agents is not None:
+        bad = sorted(x for x in fault.agents() if x >= n_agents)
+        if bad:
+            raise FaultError(f"{where}: agent index {bad[0]} out of range for {n_agents} agents")
+    return fault
+
+
+@dataclass(frozen=True)
+class FaultSchedule:
+    """An ordered, immutable list of faults (order fixes the random draws: keep it stable)."""
+
+    faults: tuple[Fault, ...] = ()
+
+    def __iter__(self) -> Iterator[Fault]:
+        return iter(self.faults)
+
+    def __len__(self) -> int:
+        return len(self.faults)
+
+    @classmethod
+    def from_toml_dict(cls, d: Mapping[str, Any], n_agents: int | None = None) -> FaultSchedule:
+        """Build a schedule from a parsed TOML document ``{"fault": [table, ...]}``.
+
+        Raises
+        ------
+        FaultError
+            Naming the bad key.
+        """
+        if not isinstance(d, Mapping):
+            raise FaultError("fault schedule: must be a table")
+        for key in d:
+            if key != "fault":
+                raise FaultError(f"{key}: unknown top-level key (expected [[fault]] tables)")
+        tables = d.get("fault", [])
+        if not isinstance(tables, list):
+            raise FaultError("fault: must be an array of tables ([[fault]])")
+        return cls(tuple(fault_from_dict(t, f"fault[{i}]", n_agents)
+                         for i, t in enumerate(tables)))
+
+    @classmethod
+    def from_toml_file(cls, path: str | PathLike[str],
+                       n_agents: int | None = None) -> FaultSchedule:
+        """Read a schedule file. Raises FaultError if unreadable, not TOML or invalid."""
+        try:
+            with open(path, "rb") as fh:
+                doc = tomllib.load(fh)
+        except OSError as exc:
+            raise FaultError(f"{path}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise FaultError(f"{path}: not valid TOML: {exc}") from exc
+        try:
+            return cls.from_toml_dict(doc, n_agents)
+        except FaultError as exc:
+            raise FaultError(f"{path}: {exc}") from exc
+
+    def validate(self, n_agents: int) -> None:
+        """Raise FaultError if a fault names an agent index ``>= n_agents``."""
+        for i, f in enumerate(self.faults):
+            bad = sorted(x for x in f.agents() if x >= n_agents)
+            if bad:
+                raise FaultError(f"fault[{i}]: agent index {bad[0]} out of range for "
+                                 f"{n_agents} agents")
+
+    def crashes(self) -> list[Crash]:
+        """The crash faults, for the process that kills and restarts agents."""
+        return [f for f in self.faults if isinstance(f, Crash)]
+
+    def to_dicts(self) -> list[dict[str, Any]]:
+        """The schedule in schedule-file form (JSON-able)."""
+        return [f.to_dict() for f in self.faults]

@@ -1,0 +1,369 @@
+"""The radio: which message gets through, when, how often (pure: no I/O, no clock).
+
+**Range.** Agents ``a`` and ``b`` can talk when ``distance(a, b) <= comm_range`` (with a
+relative tolerance of 1e-9 for floating-point rounding), where the distance is
+
+* ``"lateral"``: ``|x_a - x_b|`` with ``x = position[0]`` (the lattice world, where the paper's
+  connectivity depends on the relative lateral distance), or
+* ``"euclidean"``: ``||p_a - p_b||`` (the plane world).
+
+An agent whose position is not yet known (no telemetry) is out of range of everyone.
+
+**Faults** (:mod:`netsim.faults`) are applied in schedule order to in-range messages: a matching
+``link_down``/``partition``/``crash`` drops (reason ``"fault"``); ``loss``/``burst_loss`` drop at
+random (reason ``"loss"``, counted in ``dropped_fault`` too); ``delay``, ``reorder`` and
+``duplicate`` change the delivery delays. Stage windows use the message's stage; time windows
+the ``now`` passed in (seconds since mission start).
+
+**Determinism.** Randomness comes from one seed through per-link substreams
+(``SeedSequence(seed, spawn_key=(src, dst))``): the draws of one link never depend on traffic
+on another. Draws happen only when a random fault matches.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .errors import NetsimError
+from .faults import (BurstLoss, Delay, Duplicate, Fault, FaultSchedule, Loss, Reorder)
+
+__all__ = ["Verdict", "LinkModel", "COUNTERS", "METRICS"]
+
+METRICS = ("lateral", "euclidean")
+COUNTERS = ("sent", "delivered", "dropped_range", "dropped_fault", "dropped_loss",
+            "duplicated", "delayed", "bytes", "bytes_delivered")
+_SENT, _DELIV, _DR, _DF, _DL, _DUP, _DEL, _B, _BD = range(len(COUNTERS))
+_REL_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the radio does with one message.
+
+    Attributes
+    ----------
+    delays : tuple of float
+        Extra delay (s, beyond transport latency) of each delivered copy: empty = dropped, one
+        = delivered once, two = duplicated.
+    reason : {None, "range", "fault", "loss"}
+        Why it was dropped (None if delivered).
+    """
+
+    delays: tuple[float, ...]
+    reason: str | None = None
+
+    @property
+    def delivered(self) -> bool:
+        return bool(self.delays)
+
+    @property
+    def duplicated(self) -> bool:
+        return len(self.delays) > 1
+
+    @property
+    def delayed(self) -> bool:
+        return any(d > 0.0 for d in self.delays)
+
+
+_DELIVER = Verdict((0.0,))
+_RANGE = Verdict((), "range")
+_FAULT = Verdict((), "fault")
+_LOSS = Verdict((), "loss")
+
+
+@dataclass
+class _Entry:
+    fault: Fault
+    index: int
+    active: bool = False
+    cleared: bool = False
+    effects: dict[str, int] = field(
+        default_factory=lambda: {"dropped": 0, "delayed": 0, "duplicated": 0})
+
+
+class LinkModel:
+    """Range, faults and counters of the radio between ``n_agents`` agents.
+
+    Parameters
+    ----------
+    n_agents : int
+        Team size; agents are ``0 .. n_agents - 1``.
+    comm_range : float
+        Communication range (``inf`` for none).
+    metric : {"lateral", "euclidean"}
+        Distance used for the range (see the module docstring).
+    faults : FaultSchedule, optional
+        Scheduled faults; more may be added live with :meth:`add_fault`.
+    seed : int
+        Seed of every random draw.
+    """
+
+    def __init__(self, n_agents: int, comm_range: float, metric: str = "lateral",
+                 faults: FaultSchedule | None = None, seed: int = 0) -> None:
+        if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 1:
+            raise NetsimError(f"n_agents must be an int >= 1, got {n_agents!r}")
+        if not isinstance(comm_range, (int, float)) or math.isnan(comm_range) or comm_range < 0:
+            raise NetsimError(f"comm_range must be a number >= 0, got {comm_range!r}")
+        if metric not in METRICS:
+            raise NetsimError(f"metric must be one of {METRICS}, got {metric!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise NetsimError(f"seed must be an int >= 0, got {seed!r}")
+        self.n_agents = n_agents
+        self.comm_range = float(comm_range)
+        self.metric = metric
+        self.seed = seed
+        self._limit = self.comm_range * (1.0 + _REL_TOL)
+        self._pos: list[list[tuple[int, tuple[float, ...]]]] = [[] for _ in range(n_agents)]
+        self._entries: list[_Entry] = []
+        self._rngs: dict[tuple[int, int], np.random.Generator] = {}
+        self._ge_bad: dict[tuple[int, int, int], bool] = {}
+        self._totals = [0] * len(COUNTERS)
+        self._per_stage: dict[int, list[int]] = {}
+        self._per_link: dict[tuple[int, int], list[int]] = {}
+        self._applied: list[dict[str, Any]] = []
+        self._clock = (0, 0.0)  # latest (stage, now) seen: the log's monotone clock
+        if faults is not None:
+            faults.validate(n_agents)
+            for f in faults:
+                self._entries.append(_Entry(f, len(self._entries)))
+
+    # --- positions ------------------------------------------------------------------------
+
+    def _check_agent(self, agent: int, what: str = "agent") -> int:
+        if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) \
+                or not 0 <= agent < self.n_agents:
+            raise NetsimError(f"{what} {agent!r} is not an agent index < {self.n_agents}")
+        return int(agent)
+
+    def set_position(self, agent: int, position: Sequence[float] | np.ndarray,
+                     stage: int | None = None) -> None:
+        """Record the true position (1-D, finite) of ``agent`` from ``stage`` on.
+
+        Positions are kept per stage so that a message is routed with the positions of
+        *its* stage: a UAV that has already committed and moved (its telemetry says
+        stage k+1) is still where it was for the stage-k messages in flight. Without a
+        stage the position replaces the agent's latest one.
+        """
+        agent = self._check_agent(agent)
+        p = np.asarray(position, dtype=float)
+        if p.ndim != 1 or p.size == 0 or not np.isfinite(p).all():
+            raise NetsimError(f"position of agent {agent} must be a finite 1-D vector")
+        hist = self._pos[agent]
+        pos = tuple(p.tolist())  # floats: math on tuples beats numpy scalars
+        if stage is None:
+            stage = hist[-1][0] if hist else 0
+        k = bisect.bisect_left(hist, stage, key=lambda e: e[0])
+        if k < len(hist) and hist[k][0] == stage:
+            hist[k] = (stage, pos)
+        else:
+            hist.insert(k, (stage, pos))
+
+    def position(self, agent: int, stage: int | None = None) -> tuple[float, ...] | None:
+        """Position of ``agent`` at ``stage`` (latest recorded at or before it; the
+        earliest known if none is; the latest if ``stage`` is None); None if unknown."""
+        hist = self._pos[self._check_agent(agent)]
+        if not hist:
+            return None
+        if stage is None:
+            return hist[-1][1]
+        k = bisect.bisect_right(hist, stage, key=lambda e: e[0])
+        return hist[max(k - 1, 0)][1]
+
+    def distance(self, a: int, b: int, stage: int | None = None) -> float:
+        """Distance between two agents at ``stage`` under the metric (``inf`` if unknown)."""
+        pa, pb = self.position(a, stage), self.position(b, stage)
+        if pa is None or pb is None:
+            return math.inf
+        if self.metric == "lateral":
+            return abs(pa[0] - pb[0])
+        if len(pa) != len(pb):
+            raise NetsimError(f"positions of agents {a} and {b} differ in dimension")
+        return math.dist(pa, pb)
+
+    def in_range(self, a: int, b: int, stage: int | None = None) -> bool:
+        """Whether ``a`` and ``b`` are within communication range of each other."""
+        return self.distance(a, b, stage) <= self._limit
+
+    # --- faults ---------------------------------------------------------------------------
+
+    def add_fault(self, fault: Fault, stage: int | None = None, now: float | None = None) -> int:
+        """Add a fault live (after the schedule's); returns its index in :meth:`stats`."""
+        bad = [x for x in fault.agents() if x >= self.n_agents]
+        if bad:
+            raise NetsimError(f"fault names agent {bad[0]} of a team of {self.n_agents}")
+        self._entries.append(_Entry(fault, len(self._entries)))
+        self.tick(self._clock[0] if stage is None else stage,
+                  self._clock[1] if now is None else now)
+        return len(self._entries) - 1
+
+    def clear_faults(self, name: str = "", stage: int | None = None,
+                     now: float | None = None) -> int:
+        """End now every fault called ``name`` (every fault if empty); returns how many."""
+        n = 0
+        for e in self._entries:
+            if not e.cleared and (not name or e.fault.name == name):
+                e.cleared = True
+                n += 1
+        self.tick(self._clock[0] if stage is None else stage,
+                  self._clock[1] if now is None else now)
+        return n
+
+    def tick(self, stage: int, now: float) -> None:
+        """Advance the log's clock and record faults starting or ending (cheap; call often)."""
+        stage = max(stage, self._clock[0])
+        now = max(now, self._clock[1])
+        self._clock = (stage, now)
+        for e in self._entries:
+            active = not e.cleared and e.fault.window.active(stage, now)
+            if active != e.active:
+                e.active = active
+                self._applied.append({
+                    "fault": e.index, "kind": e.fault.KIND, "name": e.fault.name,
+                    "event": "start" if active else "end", "stage": stage, "time": now,
+                    "spec": e.fault.to_dict()})
+
+    def applied(self) -> list[dict[str, Any]]:
+        """Every fault start/end observed, with its stage and time, in order."""
+        return list(self._applied)
+
+    def _rng(self, src: int, dst: int) -> np.random.Generator:
+        rng = self._rngs.get((src, dst))
+        if rng is None:
+            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(src, dst)))
+            self._rngs[(src, dst)] = rng
+        return rng
+
+    def _apply_faults(self, src: int, dst: int, stage: int, now: float) -> Verdict:
+        delay, dup_gap, effects = 0.0, None, []
+        for e in self._entries:
+            f = e.fault
+            if e.cleared or not f.window.active(stage, now) or not f.matches(src, dst):
+                continue
+            if f.DROPS:
+                e.effects["dropped"] += 1
+                return _FAULT
+            if isinstance(f, Loss):
+                if f.p > 0.0 and self._rng(src, dst).random() < f.p:
+                    e.effects["dropped"] += 1
+                    return _LOSS
+            elif isinstance(f, BurstLoss):
+                rng, k = self._rng(src, dst), (e.index, src, dst)
+                bad = self._ge_bad.get(k, False)
+                bad = (rng.random() >= f.p_exit) if bad else (rng.random() < f.p_enter)
+                self._ge_bad[k] = bad
+                if rng.random() < (f.loss_bad if bad else f.loss_good):
+                    e.effects["dropped"] += 1
+                    return _LOSS
+            elif isinstance(f, Delay):
+                extra = f.delay_s + (f.jitter_s * self._rng(src, dst).random()
+                                     if f.jitter_s > 0.0 else 0.0)
+                if extra > 0.0:
+                    delay += extra
+                    effects.append((e, "delayed"))
+            elif isinstance(f, Reorder):
+                rng = self._rng(src, dst)
+                if f.p > 0.0 and rng.random() < f.p:
+                    delay += f.max_delay_s * rng.random()
+                    effects.append((e, "delayed"))
+            elif isinstance(f, Duplicate):
+                if f.p > 0.0 and self._rng(src, dst).random() < f.p and dup_gap is None:
+                    dup_gap = f.gap_s
+                    effects.append((e, "duplicated"))
+        for e, what in effects:
+            e.effects[what] += 1
+        if dup_gap is None:
+            return Verdict((delay,)) if delay > 0.0 else _DELIVER
+        return Verdict((delay, delay + dup_gap))
+
+    # --- routing --------------------------------------------------------------------------
+
+    def route(self, src: int, dst: int, stage: int, now: float, nbytes: int) -> Verdict:
+        """Decide the fate of one message ``src -> dst`` of ``nbytes`` bytes and count it.
+
+        Parameters
+        ----------
+        src, dst : int
+            Sender and recipient agent indices (different).
+        stage : int
+            The message's stage (selects stage-windowed faults and the per-stage counters).
+        now : float
+            Seconds since mission start (selects time-windowed faults).
+        nbytes : int
+            Size of the message, for the byte counters.
+        """
+        src, dst = self._check_agent(src, "src"), self._check_agent(dst, "dst")
+        if src == dst:
+            raise NetsimError(f"agent {src} cannot send a radio message to itself")
+        if self._entries and (stage > self._clock[0] or now > self._clock[1]):
+            self.tick(stage, now)
+        if self.distance(src, dst, stage) > self._limit:
+            verdict = _RANGE
+        elif self._entries:
+            verdict = self._apply_faults(src, dst, stage, now)
+        else:
+            verdict = _DELIVER
+        link = self._per_link.get((src, dst))
+        if link is None:
+            link = self._per_link[(src, dst)] = [0] * len(COUNTERS)
+        per_stage = self._per_stage.get(stage)
+        if per_stage is None:
+            per_stage = self._per_stage[stage] = [0] * len(COUNTERS)
+        for c in (self._totals, link, per_stage):
+            c[_SENT] += 1
+            c[_B] += nbytes
+            if verdict.delays:
+                c[_DELIV] += 1
+                c[_BD] += nbytes * len(verdict.delays)
+                if len(verdict.delays) > 1:
+                    c[_DUP] += len(verdict.delays) - 1
+                if verdict.delays[0] > 0.0:
+                    c[_DEL] += 1
+            elif verdict.reason == "range":
+                c[_DR] += 1
+            else:
+                c[_DF] += 1
+                if verdict.reason == "loss":
+                    c[_DL] += 1
+        return verdict
+
+    # --- statistics -----------------------------------------------------------------------
+
+    @staticmethod
+    def _named(c: Iterable[int]) -> dict[str, int]:
+        return dict(zip(COUNTERS, c))
+
+    def stats(self) -> dict[str, Any]:
+        """JSON-able statistics.
+
+        Returns
+        -------
+        dict
+            ``{"n_agents", "comm_range", "metric", "seed", "totals": {counter: n},
+            "per_stage": {"<stage>": {...}}, "per_link": {"<src>-><dst>": {...}},
+            "faults": [{"index", "spec", "dropped", "delayed", "duplicated"}],
+            "applied": [...], "positions": {"<agent>": [..] | None}}``. Counters: ``sent =
+            delivered + dropped_range + dropped_fault``; ``dropped_loss`` is the random part
+            of ``dropped_fault``; ``duplicated`` counts extra copies; ``delayed`` messages
+            whose delivery was delayed by a fault; ``bytes`` offered, ``bytes_delivered``
+            including copies.
+        """
+        return {
+            "n_agents": self.n_agents,
+            "comm_range": self.comm_range if math.isfinite(self.comm_range) else None,
+            "metric": self.metric,
+            "seed": self.seed,
+            "totals": self._named(self._totals),
+            "per_stage": {str(s): self._named(c) for s, c in sorted(self._per_stage.items())},
+            "per_link": {f"{a}->{b}": self._named(c)
+                         for (a, b), c in sorted(self._per_link.items())},
+            "faults": [{"index": e.index, "spec": e.fault.to_dict(), **e.effects}
+                       for e in self._entries],
+            "applied": self.applied(),
+            "positions": {str(i): (list(h[-1][1]) if h else None)
+                          for i, h in enumerate(self._pos)},
+        }
