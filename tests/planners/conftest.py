@@ -205,6 +205,7 @@ class Reference:
     choices: tuple[int, ...] | None
     leader: int | None = None
     waves: tuple[float, ...] | None = None
+    sizes: tuple[int, ...] | None = None  # Algorithm 6.1: |C^(n)| per vehicle
 
 
 class _Team:
@@ -355,6 +356,7 @@ def ref_best_paths(case: Case) -> Reference:
             return Reference(NEG_INF, None)
     if not kept:
         return Reference(NEG_INF, None)
+    sizes = tuple(len(h[0]) for h in hist)
     best = max(mu)
     row = mu.index(best)
     choices = []
@@ -363,7 +365,7 @@ def ref_best_paths(case: Case) -> Reference:
         choices.append(kept_v[row])
         if v > 0:
             row = arg_v[row]
-    return Reference(best, tuple(reversed(choices)))
+    return Reference(best, tuple(reversed(choices)), sizes=sizes)
 
 
 def ref_best_to_endpoints(
