@@ -1,0 +1,297 @@
+"""The transport seam, and the netsim logic both implementations share.
+
+A protocol runner (in ``agent/`` or ``coordinator/``) talks to the world only through a
+:class:`Transport`. Two implementations exist: :class:`netsim.memory.MemoryTransport` (virtual
+time, in-process, deterministic) and :class:`netsim.zenoh_transport.ZenohTransport` (real
+processes). The contract that lets sans-I/O state machines run unchanged on both:
+
+* **Inbound is push-style and serial.** The ``handler(channel, payload)`` given at construction
+  is called for every inbound message, and ``peer_handler(role, id, alive)`` for liveliness
+  changes, *one call at a time, never concurrently*, on the thread that drives the transport
+  (``MemoryNetwork.run_*`` or ``ZenohTransport.poll/run``). Timer callbacks are called the same
+  way. So runner state needs no locks.
+* **Time and timers come from the transport**: ``now()`` (seconds, virtual or monotonic) and
+  ``call_later(delay, fn)`` returning a handle with ``cancel()``.
+* **Outbound never blocks on the protocol**: ``send_radio(dst, payload)`` goes to the netsim,
+  which may drop, delay or duplicate it; ``publish(channel, payload)`` reaches the subscribers of
+  a state/control channel reliably and in order.
+
+Channels by role (inbound = what the handler receives; outbound = what ``publish`` accepts):
+
+============  ============================  ===========================
+role          inbound channels              publish channels
+============  ============================  ===========================
+agent         ``radio``, ``stage``          ``telemetry``, ``commit``, ``hello``
+coordinator   ``telemetry``, ``commit``,    ``stage``, ``fault``
+              ``hello``
+============  ============================  ===========================
+
+Payloads are encoded :mod:`netsim.messages`; the transport peeks at radio headers (sender and
+recipient must match) but never decodes bodies: validation is the receiver's job.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol, runtime_checkable
+
+from .errors import FaultError, MessageError, NetsimError, TransportError
+from .faults import fault_from_dict
+from .linkmodel import LinkModel
+from .messages import (BROADCAST, FaultCommand, Header, Telemetry, decode, peek_header, verify)
+
+__all__ = [
+    "Handler",
+    "PeerHandler",
+    "Node",
+    "Timer",
+    "Transport",
+    "RECEIVES",
+    "PUBLISHES",
+    "check_radio",
+    "check_publish",
+    "check_delay",
+    "NetsimCore",
+]
+
+Handler = Callable[[str, bytes], None]
+PeerHandler = Callable[[str, int, bool], None]
+
+RECEIVES: dict[str, tuple[str, ...]] = {
+    "agent": ("radio", "stage"),
+    "coordinator": ("telemetry", "commit", "hello"),
+}
+PUBLISHES: dict[str, tuple[str, ...]] = {
+    "agent": ("telemetry", "commit", "hello"),
+    "coordinator": ("stage", "fault"),
+}
+
+
+@dataclass(frozen=True)
+class Node:
+    """Identity of a process on the mission bus: ``role`` ("agent" or "coordinator") and id."""
+
+    role: str
+    id: int
+
+    def __post_init__(self) -> None:
+        if self.role not in RECEIVES:
+            raise TransportError(f"invalid role {self.role!r}: expected one of {list(RECEIVES)}")
+        if isinstance(self.id, bool) or not isinstance(self.id, int) or self.id < 0:
+            raise TransportError(f"invalid node id {self.id!r}: expected an int >= 0")
+
+    @classmethod
+    def agent(cls, index: int) -> Node:
+        """The node of agent ``index``."""
+        return cls("agent", index)
+
+    @classmethod
+    def coordinator(cls, index: int = 0) -> Node:
+        """The coordinator node."""
+        return cls("coordinator", index)
+
+
+@runtime_checkable
+class Timer(Protocol):
+    """Handle of a scheduled callback."""
+
+    def cancel(self) -> None:
+        """Prevent the callback from running (no effect if it already ran)."""
+
+
+@runtime_checkable
+class Transport(Protocol):
+    """The one seam between protocol runners and the network (see the module docstring)."""
+
+    node: Node
+    mission: str
+
+    def send_radio(self, dst: int, payload: bytes) -> None:
+        """Send an encoded message to agent ``dst`` (or ``BROADCAST``), always via the netsim."""
+
+    def publish(self, channel: str, payload: bytes) -> None:
+        """Publish an encoded message on a state/control channel of this node's role."""
+
+    def now(self) -> float:
+        """Current time in seconds (virtual for the memory network)."""
+
+    def call_later(self, delay: float, fn: Callable[[], None]) -> Timer:
+        """Call ``fn()`` after ``delay`` seconds, serially with the handlers."""
+
+    def close(self) -> None:
+        """Leave the network (idempotent); no handler or timer runs afterwards."""
+
+
+def check_radio(node: Node, mission: str, dst: int, payload: bytes) -> Header:
+    """Validate an outbound radio message; return its header.
+
+    Raises
+    ------
+    TransportError
+        If ``node`` is not an agent, or the payload's header does not name this mission, this
+        node as sender and ``dst`` as recipient. Catching such bugs at the sender beats a
+        silent drop at the netsim.
+    """
+    if node.role != "agent":
+        raise TransportError(f"{node.role} {node.id} has no radio")
+    try:
+        h = peek_header(payload)
+    except MessageError as exc:
+        raise TransportError(f"send_radio: invalid payload: {exc}") from exc
+    if h.mission != mission or h.sender != node.id or h.recipient != dst:
+        raise TransportError(
+            f"send_radio: header (mission={h.mission!r}, sender={h.sender}, "
+            f"recipient={h.recipient}) does not match ({mission!r}, {node.id}, {dst})")
+    return h
+
+
+def check_publish(node: Node, channel: str) -> None:
+    """Raise TransportError unless ``node``'s role may publish on ``channel``."""
+    if channel not in PUBLISHES[node.role]:
+        raise TransportError(f"{node.role} cannot publish on {channel!r} "
+                             f"(allowed: {', '.join(PUBLISHES[node.role])})")
+
+
+class NetsimCore:
+    """What the netsim does with traffic, independent of how it arrives (sans-I/O).
+
+    Used by the relay process and by the memory network, so that both route, count and reject
+    identically. Times passed in are the caller's clock; mission time (for fault windows) counts
+    from the first ``StageStart`` seen on the stage channel.
+
+    Parameters
+    ----------
+    mission : str
+        Mission name; messages of other missions are rejected.
+    link : LinkModel
+        The radio.
+    key : bytes, optional
+        Mission HMAC key; if given, unauthenticated radio, telemetry, stage and fault traffic is
+        rejected (reason ``"mac"``).
+    """
+
+    def __init__(self, mission: str, link: LinkModel, key: bytes | None = None) -> None:
+        self.mission = mission
+        self.link = link
+        self.key = key
+        self.t0: float | None = None
+        self.rejected: dict[str, int] = {}
+        self.commands: list[dict[str, Any]] = []
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def mission_time(self, t: float) -> float:
+        """Seconds since mission start (0 before the first StageStart)."""
+        return 0.0 if self.t0 is None else max(0.0, t - self.t0)
+
+    def on_radio(self, tx_sender: int, payload: bytes, t: float) -> list[tuple[float, int]]:
+        """Route one message published on ``radio/tx/<tx_sender>`` at time ``t``.
+
+        Returns
+        -------
+        list of (delay, dst)
+            One entry per copy to deliver (extra delay in seconds, recipient agent).
+        """
+        try:
+            h = peek_header(payload)
+        except MessageError as exc:
+            self._reject(exc.reason)
+            return []
+        if self.key is not None and not verify(payload, self.key):
+            self._reject("mac")
+            return []
+        if h.mission != self.mission:
+            self._reject("mission")
+            return []
+        n = self.link.n_agents
+        if h.sender != tx_sender or not 0 <= tx_sender < n:
+            self._reject("sender_mismatch")
+            return []
+        if h.recipient == BROADCAST:
+            dsts = [d for d in range(n) if d != tx_sender]
+        elif 0 <= h.recipient < n and h.recipient != tx_sender:
+            dsts = [h.recipient]
+        else:
+            self._reject("recipient")
+            return []
+        now = self.mission_time(t)
+        out = []
+        for dst in dsts:
+            for d in self.link.route(tx_sender, dst, h.stage, now, len(payload)).delays:
+                out.append((d, dst))
+        return out
+
+    def on_telemetry(self, tx_agent: int, payload: bytes) -> Telemetry | None:
+        """Record the position in a telemetry message from ``telemetry/<tx_agent>``."""
+        try:
+            msg = decode(payload, self.key)
+        except MessageError as exc:
+            self._reject(exc.reason)
+            return None
+        if not isinstance(msg, Telemetry) or msg.mission != self.mission \
+                or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
+            self._reject("telemetry")
+            return None
+        try:
+            self.link.set_position(tx_agent, msg.position, msg.stage)
+        except NetsimError:
+            self._reject("telemetry")
+            return None
+        return msg
+
+    def on_stage(self, payload: bytes, t: float) -> None:
+        """Observe coordinator traffic on ``control/stage``: start the mission clock."""
+        try:
+            h = peek_header(payload)
+        except MessageError:
+            return  # the agents count and reject it; the netsim only watches the clock
+        if (self.key is not None and not verify(payload, self.key)) or h.mission != self.mission:
+            return
+        if h.kind == "stage_start":
+            if self.t0 is None:
+                self.t0 = t
+            self.link.tick(h.stage, self.mission_time(t))
+
+    def on_fault(self, payload: bytes, t: float) -> str | None:
+        """Apply a live :class:`FaultCommand`; returns an error text if it was refused."""
+        err = None
+        try:
+            msg = decode(payload, self.key)
+            if not isinstance(msg, FaultCommand) or msg.mission != self.mission:
+                raise MessageError("not a fault command of this mission")
+            now = self.mission_time(t)
+            if msg.action == "add":
+                try:
+                    spec = json.loads(msg.argument)
+                except ValueError as exc:
+                    raise FaultError(f"fault command: not JSON: {exc}") from exc
+                fault = fault_from_dict(spec, "fault", self.link.n_agents)
+                self.link.add_fault(fault, now=now)
+            else:
+                self.link.clear_faults(msg.argument, now=now)
+            self.commands.append({"action": msg.action, "argument": msg.argument,
+                                  "time": now})
+        except (MessageError, FaultError, NetsimError) as exc:
+            err = str(exc)
+            self._reject("fault_command")
+            self.commands.append({"error": err, "time": self.mission_time(t)})
+        return err
+
+    def stats(self) -> dict[str, Any]:
+        """The link model's statistics plus ``mission``, ``rejected`` and ``commands``."""
+        s = self.link.stats()
+        s["mission"] = self.mission
+        s["rejected"] = dict(sorted(self.rejected.items()))
+        s["commands"] = list(self.commands)
+        s["authenticated"] = self.key is not None
+        return s
+
+
+def check_delay(delay: float) -> float:
+    """Return ``delay`` as a float; raise TransportError unless finite and >= 0."""
+    if not isinstance(delay, (int, float)) or not math.isfinite(delay) or delay < 0:
+        raise TransportError(f"delay must be a finite number >= 0, got {delay!r}")
+    return float(delay)

@@ -1,0 +1,313 @@
+"""The in-memory discrete-event network."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from netsim import messages as m
+from netsim.errors import TransportError
+from netsim.faults import Delay, Duplicate, FaultSchedule, LinkDown, Loss, Reorder, Window
+from netsim.linkmodel import LinkModel
+from netsim.memory import MemoryNetwork
+from netsim.transport import Node, Transport
+
+MISSION = "mem"
+LAT = 1e-4
+
+
+def ack(src, dst, stage=0, seq=0, key=None):
+    return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq,
+                          acked_seq=seq), key)
+
+
+def telemetry(i, x, key=None):
+    return m.encode(m.Telemetry(mission=MISSION, sender=i, position=[float(x), 0.0]), key)
+
+
+class Team:
+    """N agents and a coordinator on one network, recording every delivery."""
+
+    def __init__(self, positions, comm_range=1.5, faults=(), seed=0, key=None, link=None):
+        self.net = MemoryNetwork(MISSION, len(positions), comm_range, "lateral",
+                                 FaultSchedule(tuple(faults)), seed, LAT, key, link)
+        self.log: list[tuple[float, str, int, str, bytes]] = []
+        self.peers: list[tuple[str, str, int, bool]] = []
+        self.agents = [self.net.attach(Node.agent(i), self._h("agent", i), self._p(f"a{i}"))
+                       for i in range(len(positions))]
+        self.coord = self.net.attach(Node.coordinator(), self._h("coordinator", 0),
+                                     self._p("c"))
+        for i, x in enumerate(positions):
+            self.agents[i].publish("telemetry", telemetry(i, x, key))
+        self.net.run_until_idle()
+
+    def _h(self, role, i):
+        return lambda ch, p: self.log.append((self.net.now(), role, i, ch, p))
+
+    def _p(self, who):
+        return lambda role, i, alive: self.peers.append((who, role, i, alive))
+
+    def radio(self):
+        return [(i, m.decode(p)) for _, role, i, ch, p in self.log if ch == "radio"]
+
+
+def test_transports_implement_the_seam():
+    t = Team([0, 1])
+    assert isinstance(t.agents[0], Transport) and isinstance(t.coord, Transport)
+
+
+def test_range_drops_counted_exactly():
+    t = Team([0, 1, 2, 5], comm_range=1.5)
+    for a in range(4):
+        for b in range(4):
+            if a != b:
+                t.agents[a].send_radio(b, ack(a, b))
+    t.net.run_until_idle()
+    got = sorted((i, msg.sender) for i, msg in t.radio())
+    assert got == [(0, 1), (1, 0), (1, 2), (2, 1)]
+    s = t.net.stats()
+    assert s["totals"]["sent"] == 12 and s["totals"]["delivered"] == 4
+    assert s["totals"]["dropped_range"] == 8 and s["totals"]["dropped_fault"] == 0
+    assert s["per_link"]["0->2"]["dropped_range"] == 1 and s["per_link"]["0->1"]["delivered"] == 1
+    assert s["per_stage"]["0"]["sent"] == 12
+    assert s["positions"]["3"] == [5.0, 0.0]
+    json.dumps(s)
+
+
+def test_latency_and_fault_delays_in_virtual_time():
+    t = Team([0, 1, 2], comm_range=10, faults=[Delay(delay_s=0.05, a=0, b=1)])
+    t0 = t.net.now()
+    t.agents[0].send_radio(1, ack(0, 1))
+    t.agents[0].send_radio(2, ack(0, 2))
+    t.net.run_until_idle()
+    arrivals = {i: when for when, _, i, ch, _ in t.log if ch == "radio"}
+    assert arrivals[2] == pytest.approx(t0 + 2 * LAT)
+    assert arrivals[1] == pytest.approx(t0 + 2 * LAT + 0.05)
+    assert t.net.stats()["totals"]["delayed"] == 1
+
+
+def test_reorder_lets_later_messages_overtake():
+    t = Team([0, 1], comm_range=10, faults=[Reorder(p=0.5, max_delay_s=0.01)], seed=4)
+    for k in range(200):
+        t.agents[0].send_radio(1, ack(0, 1, seq=k))
+        t.net.run_until(t.net.now() + 1e-4)
+    t.net.run_until_idle()
+    seqs = [msg.seq for _, msg in t.radio()]
+    assert sorted(seqs) == list(range(200)) and seqs != sorted(seqs)
+
+
+class RecordingLink(LinkModel):
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.verdicts = []
+
+    def route(self, *a, **kw):
+        v = super().route(*a, **kw)
+        self.verdicts.append(v)
+        return v
+
+
+def test_loss_and_duplication_counts_equal_link_model_decisions():
+    faults = FaultSchedule((Loss(p=0.3), Duplicate(p=0.2, gap_s=1e-3)))
+    link = RecordingLink(3, 10.0, "lateral", faults, seed=5)
+    t = Team([0, 1, 2], link=link)
+    for k in range(3000):
+        src = k % 3
+        t.agents[src].send_radio((src + 1) % 3, ack(src, (src + 1) % 3, seq=k))
+    t.net.run_until_idle()
+    arrivals = len(t.radio())
+    assert arrivals == sum(len(v.delays) for v in link.verdicts)
+    s = t.net.stats()["totals"]
+    assert s["duplicated"] == sum(v.duplicated for v in link.verdicts) > 300
+    assert s["dropped_loss"] == sum(v.reason == "loss" for v in link.verdicts) > 600
+    assert s["delivered"] + s["duplicated"] == arrivals
+
+
+def _random_mission(seed, faults):
+    """A few stages of chatter with stage starts, telemetry and random sends."""
+    rng = np.random.default_rng(seed)
+    t = Team(list(rng.uniform(0, 4, 5)), comm_range=2.0, faults=faults, seed=seed)
+    for stage in range(6):
+        t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
+                                                       stage=stage, deadline_s=1.0)))
+        for k in range(20):
+            a, b = rng.choice(5, 2, replace=False)
+            t.agents[a].send_radio(int(b), ack(int(a), int(b), stage, k))
+        t.net.run_until(t.net.now() + 0.01)
+        for i in range(5):
+            t.agents[i].publish("telemetry", telemetry(i, rng.uniform(0, 4)))
+    t.net.run_until_idle()
+    return [(when, role, i, ch, p) for when, role, i, ch, p in t.log], t.net.stats()
+
+
+def test_determinism():
+    faults = [Loss(p=0.2), Duplicate(p=0.1), Reorder(p=0.3, max_delay_s=0.005),
+              LinkDown(a=0, b=1, window=Window(from_stage=2, until_stage=4)),
+              Delay(delay_s=0.001, jitter_s=0.001, window=Window(from_time=0.02))]
+    log1, s1 = _random_mission(3, faults)
+    log2, s2 = _random_mission(3, faults)
+    assert log1 == log2 and s1 == s2
+    assert s1["totals"]["dropped_fault"] > 0 and s1["applied"]
+    log3, _ = _random_mission(4, faults)
+    assert log3 != log1
+
+
+def test_control_channels_and_roles():
+    t = Team([0, 1])
+    t.log.clear()
+    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
+                                                   stage=1, deadline_s=2.0)))
+    t.agents[1].publish("commit", m.encode(m.Commit(mission=MISSION, sender=1, stage=1,
+                                                    plan=[[1.0, 0.0]], contingency=False)))
+    t.agents[0].publish("hello", m.encode(m.Hello(mission=MISSION, sender=0, pid=1)))
+    t.net.run_until_idle()
+    seen = sorted((role, i, ch) for _, role, i, ch, _ in t.log)
+    assert seen == [("agent", 0, "stage"), ("agent", 1, "stage"), ("coordinator", 0, "commit"),
+                    ("coordinator", 0, "hello")]
+    with pytest.raises(TransportError, match="cannot publish"):
+        t.agents[0].publish("stage", b"")
+    with pytest.raises(TransportError, match="no radio"):
+        t.coord.send_radio(0, ack(0, 1))
+    with pytest.raises(TransportError, match="does not match"):
+        t.agents[0].send_radio(1, ack(1, 0))  # forged sender
+    with pytest.raises(TransportError, match="does not match"):
+        t.agents[0].send_radio(1, ack(0, 0))  # recipient differs from dst
+    with pytest.raises(TransportError, match="invalid payload"):
+        t.agents[0].send_radio(1, b"junk")
+    with pytest.raises(TransportError):
+        t.net.attach(Node.agent(0), lambda c, p: None)
+    with pytest.raises(TransportError):
+        t.net.attach(Node.agent(7), lambda c, p: None)
+
+
+def test_broadcast_goes_to_everyone_in_range():
+    t = Team([0, 1, 2, 9], comm_range=1.0)
+    t.agents[1].send_radio(m.BROADCAST, ack(1, m.BROADCAST))
+    t.net.run_until_idle()
+    assert sorted(i for i, _ in t.radio()) == [0, 2]
+    assert t.net.stats()["totals"]["sent"] == 3
+
+
+def test_liveliness_timers_and_close():
+    t = Team([0, 1])
+    assert ("a0", "agent", 1, True) in t.peers and ("a1", "agent", 0, True) in t.peers
+    assert ("a0", "netsim", 0, True) in t.peers and ("a0", "coordinator", 0, True) in t.peers
+    fired = []
+    t.agents[0].call_later(0.5, lambda: fired.append(("a", t.net.now())))
+    h = t.agents[0].call_later(0.2, lambda: fired.append(("cancelled", 0)))
+    t.agents[1].call_later(0.3, lambda: fired.append(("closed", 0)))
+    h.cancel()
+    t.agents[1].close()
+    t.agents[0].send_radio(1, ack(0, 1))
+    start = t.net.now()
+    t.net.run_until_idle()
+    assert fired == [("a", pytest.approx(start + 0.5))]
+    assert ("a0", "agent", 1, False) in t.peers and t.net.undeliverable == 1
+    with pytest.raises(TransportError, match="closed"):
+        t.agents[1].publish("telemetry", telemetry(1, 0))
+    t.net.call_later(0.1, lambda: t.net.call_later(0.1, lambda: None))
+    assert t.net.run_until(t.net.now() + 0.15) == 1 and t.net.pending == 1
+    with pytest.raises(TransportError, match="not idle"):
+        def rearm():
+            t.net.call_later(1.0, rearm)
+        rearm()
+        t.net.run_until_idle(max_events=50)
+
+
+def test_netsim_rejections_and_authentication():
+    key = b"k" * 32
+    t = Team([0, 1], comm_range=10, key=key)
+    t.agents[0].send_radio(1, ack(0, 1))          # unsigned: rejected by the netsim
+    t.agents[0].send_radio(1, ack(0, 1, key=key))  # signed: delivered
+    t.net.run_until_idle()
+    assert len(t.radio()) == 1
+    core = t.net.core
+    assert core.on_radio(0, b"\x93garbage", 0.0) == []
+    assert core.on_radio(1, ack(0, 1, key=key), 0.0) == []  # published on another's tx key
+    other = m.encode(m.Ack(mission="other", sender=0, recipient=1, acked_seq=0), key)
+    assert core.on_radio(0, other, 0.0) == []
+    t.agents[0].publish("telemetry", telemetry(0, 7.0))  # unsigned: position unchanged
+    t.net.run_until_idle()
+    s = t.net.stats()
+    assert s["rejected"] == {"mac": 2, "malformed": 1, "mission": 1, "sender_mismatch": 1}
+    assert s["authenticated"] and s["positions"]["0"] == [0.0, 0.0]
+
+
+def test_live_fault_commands():
+    t = Team([0, 1], comm_range=10)
+    add = m.FaultCommand(mission=MISSION, sender=m.COORDINATOR, action="add",
+                         argument=json.dumps({"kind": "link_down", "a": 0, "b": 1, "name": "x"}))
+    t.coord.publish("fault", m.encode(add))
+    t.net.run_until_idle()
+    t.agents[0].send_radio(1, ack(0, 1))
+    t.net.run_until_idle()
+    assert t.radio() == []
+    bad = m.FaultCommand(mission=MISSION, sender=m.COORDINATOR, action="add",
+                         argument='{"kind": "loss", "p": 3}')
+    t.coord.publish("fault", m.encode(bad))
+    t.coord.publish("fault", m.encode(m.FaultCommand(mission=MISSION, sender=m.COORDINATOR,
+                                                     action="clear", argument="x")))
+    t.net.run_until_idle()
+    t.agents[0].send_radio(1, ack(0, 1))
+    t.net.run_until_idle()
+    assert len(t.radio()) == 1
+    s = t.net.stats()
+    assert [e["event"] for e in s["applied"]] == ["start", "end"]
+    assert s["rejected"] == {"fault_command": 1} and "probability" in s["commands"][1]["error"]
+
+
+def test_mission_clock_starts_at_first_stage_start():
+    t = Team([0, 1], comm_range=10, faults=[LinkDown(a=0, b=1, window=Window(until_time=0.5))])
+    t.net.run_until(3.0)  # before the mission starts, mission time stays 0: the fault holds
+    t.agents[0].send_radio(1, ack(0, 1))
+    t.net.run_until_idle()
+    assert t.radio() == []
+    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
+                                                   deadline_s=1.0)))
+    t.net.run_until(t.net.now() + 0.6)
+    t.agents[0].send_radio(1, ack(0, 1))
+    t.net.run_until_idle()
+    assert len(t.radio()) == 1
+
+
+def test_throughput(record_property):
+    """A chain round trip per stage (2 (N-1) radio messages) plus stage control, N = 7."""
+    n, stages = 7, 1000
+    t = Team(list(range(n)), comm_range=1.0)
+    agents, coord = t.agents, t.coord
+    msgs = [[ack(a, b, 0, 0) for b in range(n)] for a in range(n)]
+
+    def on_agent(i):
+        def h(ch, p):
+            if ch == "stage":
+                if i == 0:
+                    agents[0].send_radio(1, msgs[0][1])
+            else:
+                src = m.peek_header(p).sender
+                if src == i - 1 and i < n - 1:
+                    agents[i].send_radio(i + 1, msgs[i][i + 1])
+                elif (src == i - 1 and i == n - 1) or (src == i + 1 and i > 0):
+                    agents[i].send_radio(i - 1, msgs[i][i - 1])
+        return h
+
+    for i, a in enumerate(agents):
+        a._handler = on_agent(i)
+    stage_msgs = [m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR, stage=k,
+                                        deadline_s=1.0)) for k in range(stages)]
+    t0 = time.perf_counter()
+    for k in range(stages):
+        coord.publish("stage", stage_msgs[k])
+        t.net.run_until_idle()
+    dt = time.perf_counter() - t0
+    s = t.net.stats()
+    assert s["totals"]["delivered"] == stages * 2 * (n - 1)
+    rate = s["totals"]["sent"] / dt
+    record_property("radio_msgs_per_s", rate)
+    record_property("stages_per_s", stages / dt)
+    print(f"memory network: {rate:,.0f} radio msgs/s, {stages / dt:,.0f} stages/s "
+          f"({t.net.events / dt:,.0f} events/s)")
+    assert stages / dt > 200  # generous floor for slow CI machines
