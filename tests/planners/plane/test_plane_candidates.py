@@ -37,16 +37,18 @@ def brute_poly_dist(p, line) -> float:
     return min(brute_seg_dist(p, line[i], line[i + 1]) for i in range(len(line) - 1))
 
 
-def brute_point_at(line, s) -> tuple[float, float]:
-    """The point at arc length s along the polyline, walking segment by segment."""
-    for i in range(len(line) - 1):
+def brute_points_at(line, targets):
+    """Points at increasing arc lengths along the polyline, walking it once segment by segment."""
+    out, i, walked = [], 0, 0.0
+    segs = [math.hypot(line[j + 1][0] - line[j][0], line[j + 1][1] - line[j][1]) for j in range(len(line) - 1)]
+    for s in targets:
+        while i < len(segs) - 1 and walked + segs[i] < s:
+            walked += segs[i]
+            i += 1
         a, b = line[i], line[i + 1]
-        seg = math.hypot(b[0] - a[0], b[1] - a[1])
-        if s <= seg or i == len(line) - 2:
-            f = 0.0 if seg == 0 else min(1.0, s / seg)
-            return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
-        s -= seg
-    return (line[-1][0], line[-1][1])
+        f = 0.0 if segs[i] == 0 else min(1.0, max(0.0, (s - walked) / segs[i]))
+        out.append((a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])))
+    return out
 
 
 def brute_length(line) -> float:
@@ -141,9 +143,8 @@ def test_samples_uniform_front(seed, radius, lam):
         for i, line in enumerate(vc.waypoints):
             lst = line.tolist()
             total = brute_length(lst)
-            for t in range(s):
-                ref = brute_point_at(lst, total * t / (s - 1))
-                assert vc.samples[i, t] == pytest.approx(ref, abs=1e-9)
+            ref = np.array(brute_points_at(lst, [total * t / (s - 1) for t in range(s)]))
+            assert np.max(np.abs(vc.samples[i] - ref)) < 1e-9
 
 
 @pytest.mark.parametrize("seed,radius,lam", all_cases())
