@@ -1,0 +1,114 @@
+"""One UAV as an OS process: ``coopsearch agent --id N --connect ENDPOINT SCENARIO``.
+
+The process loads the scenario (mission parameters and, for its sensor only, the field),
+connects to the mission's Zenoh router (hosted by the netsim), and runs its protocol
+until the coordinator says Shutdown, the coordinator's liveliness token disappears
+(the coordinator died), or — with ``--watch-stdin`` — its parent closes our stdin.
+
+The algorithm of each stage is the one the coordinator's StageStart names, so agents
+started by hand need no algorithm flag. The mission key (HMAC) comes from
+``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY`` or ``--key-file``, never the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from collections.abc import Sequence
+
+import numpy as np
+
+from netsim.errors import NetsimError
+from netsim.messages import load_key
+from netsim.transport import Node
+
+from .protocol import AgentProtocol
+from .runner import AgentRunner
+from .sensor import LatticeSensor
+from .world import LatticeWorld
+
+__all__ = ["configure_parser", "run", "main"]
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``coopsearch agent``."""
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario TOML (the same file the coordinator flies)")
+    p.add_argument("--id", type=int, required=True, dest="index", help="this UAV's index in the chain, 0-based")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the netsim's router, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--mission", default="coopsearch", help="mission name (default: coopsearch)")
+    p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
+    p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes (dies with its parent)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one agent process; returns the exit status."""
+    from coordinator.errors import CoordinatorError  # the scenario loader's errors
+    from coordinator.scenario import load_scenario
+    from netsim.zenoh_transport import ZenohTransport
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if scenario.world != "lattice" or scenario.team is None or scenario.lattice is None:
+            raise CoordinatorError(f"{args.scenario}: agents fly lattice scenarios")
+        n = scenario.team.n_vehicles
+        if not 0 <= args.index < n:
+            raise CoordinatorError(f"--id {args.index} is outside a team of {n}")
+        key = load_key(args.key_file)
+    except (CoordinatorError, NetsimError) as exc:
+        print(f"coopsearch agent: error: {exc}", file=sys.stderr)
+        return 2
+    spec = scenario.spec
+    field = scenario.lattice.field
+    world = LatticeWorld(spec, LatticeSensor(field.rows, field.x_min, spec))
+    proto = AgentProtocol(
+        index=args.index, n_agents=n, algorithm="optimal", world=world,
+        position=np.array([float(scenario.team.positions[args.index])]), mission=args.mission,
+    )
+    runner = AgentRunner(proto, key=key)
+    seen_coordinator = threading.Event()
+
+    def on_peer(role: str, ident: int, alive: bool) -> None:
+        if role == "coordinator":
+            if alive:
+                seen_coordinator.set()
+                runner.hello()  # a coordinator that started after us missed the first Hello
+            elif seen_coordinator.is_set():
+                runner.done = True  # the coordinator is gone: nobody will end this mission
+                runner.shutdown_reason = "coordinator lost"
+
+    try:
+        transport = ZenohTransport(
+            args.mission, Node.agent(args.index), args.connect, runner.handle,
+            peer_handler=on_peer, config_file=args.zenoh_config,
+        )
+    except NetsimError as exc:
+        print(f"coopsearch agent {args.index}: error: {exc}", file=sys.stderr)
+        return 1
+    with transport:
+        runner.bind(transport)
+        if args.watch_stdin:
+            def watch() -> None:
+                try:
+                    while sys.stdin.buffer.read(4096):
+                        pass
+                finally:
+                    runner.done = True
+                    transport.stop()
+
+            threading.Thread(target=watch, name="stdin-watch", daemon=True).start()
+        runner.hello()
+        transport.run(until=lambda: runner.done)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agent.main``: the same as ``coopsearch agent``."""
+    p = argparse.ArgumentParser(prog="coopsearch agent", description="one coopsearch UAV")
+    configure_parser(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,286 @@
+"""The distributed mission: decentralised run, centralised reference, comparison, report.
+
+:func:`run_mission` flies a lattice scenario with one OS process per UAV over Zenoh
+(or, with ``transport="memory"``, the identical protocol code on the in-memory network),
+then flies the same scenario centrally (:func:`coordinator.simulate.simulate`) and
+compares the two stage by stage. :class:`MissionReport` carries every figure the
+``mission --json`` output promises.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from netsim.errors import NetsimError
+from netsim.transport import Node
+
+from .errors import CoordinatorError
+from .launcher import LaunchError, Processes
+from .memory_mission import run_lattice_memory_mission
+from .scenario import Scenario
+from .simulate import SimulationResult, collected_returns, simulate
+from .stage_clock import StageClock, StageRecord
+
+__all__ = ["MissionReport", "run_mission", "MESSAGE_COUNTERS", "PROTOCOL_ALGORITHMS"]
+
+PROTOCOL_ALGORITHMS = ("optimal", "best-leader", "best-paths")
+MESSAGE_COUNTERS = ("sent", "delivered", "dropped_range", "dropped_fault", "bytes")
+
+
+@dataclass
+class MissionReport:
+    """Everything a mission reports (``to_json`` gives the ``mission --json`` object)."""
+
+    algorithm: str
+    transport: str
+    mission: str
+    trajectory: np.ndarray
+    stage_returns: tuple[float, ...]
+    centralised: SimulationResult
+    records: list[StageRecord]
+    netsim: dict[str, Any]
+    processes: dict[str, Any]
+    startup_s: float
+    wall_s: float
+    agents: list[dict] = field(default_factory=list)
+
+    @property
+    def stages(self) -> int:
+        return len(self.stage_returns)
+
+    @property
+    def team_return(self) -> float:
+        total = 0.0
+        for r in self.stage_returns:
+            total = total + r
+        return total
+
+    @property
+    def first_divergence(self) -> int | None:
+        """First stage ``k`` whose committed step differs from the centralised run's."""
+        ref = self.centralised.trajectory
+        for k in range(1, self.trajectory.shape[0]):
+            if not np.array_equal(self.trajectory[k], ref[k]):
+                return k - 1
+        return None
+
+    @property
+    def matches_centralised(self) -> bool:
+        return self.first_divergence is None
+
+    @property
+    def stage_latency_s(self) -> list[float | None]:
+        """Per stage: from its start to the last agent's commit."""
+        return [None if r.last_commit_at is None else r.last_commit_at - r.started_at for r in self.records]
+
+    def messages(self) -> dict[str, Any]:
+        totals = self.netsim.get("totals", {})
+        per_stage = self.netsim.get("per_stage", {})
+        return {
+            "totals": {c: int(totals.get(c, 0)) for c in MESSAGE_COUNTERS},
+            "per_stage": [
+                {c: int(per_stage.get(str(k), {}).get(c, 0)) for c in MESSAGE_COUNTERS} for k in range(self.stages)
+            ],
+        }
+
+    def contingency_stages(self) -> dict[str, list[int]]:
+        out: dict[str, list[int]] = {}
+        for r in self.records:
+            for n, flag in sorted(r.contingency.items()):
+                if flag:
+                    out.setdefault(str(n), []).append(r.stage)
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        cen = self.centralised
+        return {
+            "algorithm": self.algorithm,
+            "stages": self.stages,
+            "trajectory": self.trajectory.tolist(),
+            "team_return": self.team_return,
+            "stage_returns": list(self.stage_returns),
+            "centralised": {
+                "trajectory": cen.trajectory.tolist(),
+                "team_return": cen.team_return,
+                "stage_returns": list(cen.stage_returns),
+                "plan_time_s": list(cen.plan_time_s),
+            },
+            "matches_centralised": self.matches_centralised,
+            "first_divergence": self.first_divergence,
+            "messages": self.messages(),
+            "stage_latency_s": self.stage_latency_s,
+            "contingency_stages": self.contingency_stages(),
+            "missing_commits": {str(r.stage): r.missing for r in self.records if r.missing},
+            "rejected": self.netsim.get("rejected", {}),
+            "processes": self.processes,
+            "transport": self.transport,
+            "mission": self.mission,
+            "startup_s": self.startup_s,
+            "wall_s": self.wall_s,
+        }
+
+
+def _check(scenario: Scenario, algorithm: str, stages: int | None) -> int:
+    if algorithm not in PROTOCOL_ALGORITHMS:
+        raise CoordinatorError(f"algorithm: a mission runs one of {', '.join(PROTOCOL_ALGORITHMS)}, not {algorithm!r}")
+    if scenario.world != "lattice" or scenario.team is None or scenario.lattice is None:
+        raise CoordinatorError(f"{scenario.source}: missions fly lattice scenarios")
+    n_stages = scenario.mission.stages if stages is None else stages  # type: ignore[union-attr]
+    need = n_stages + scenario.spec.lookahead
+    if n_stages < 1 or scenario.lattice.field.n_rows < need:
+        raise CoordinatorError(
+            f"{scenario.source}: mission.stages: {n_stages} stages need a field of at least {need} rows, "
+            f"it has {scenario.lattice.field.n_rows}"
+        )
+    return n_stages
+
+
+def run_mission(
+    scenario: Scenario,
+    algorithm: str,
+    *,
+    stages: int | None = None,
+    transport: str = "zenoh",
+    connect: str | None = None,
+    spawn: bool = True,
+    mission: str | None = None,
+    period_s: float | None = None,
+    budget_s: float = 5.0,
+    on_stage: Callable[[StageRecord], None] | None = None,
+    ready_timeout_s: float = 60.0,
+) -> MissionReport:
+    """Fly ``scenario`` decentralised and centralised; compare.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A lattice scenario loaded from a file (agents load the same file).
+    algorithm : {"optimal", "best-leader", "best-paths"}
+    stages : int, optional
+        Default: the scenario's.
+    transport : {"zenoh", "memory"}
+    connect : str, optional
+        Router endpoint of an already running netsim (with ``spawn=False``).
+    spawn : bool
+        Start the netsim and the agents as child processes (default), or only connect
+        to ones started by hand (``coopsearch netsim`` / ``coopsearch agent``).
+    mission : str, optional
+        Mission name (key prefix); default a fresh random one when spawning, so that
+        missions can run side by side.
+    period_s : float, optional
+        Fixed stage period; default as fast as possible.
+    budget_s : float
+        Each stage's deadline.
+    on_stage : callable, optional
+        Progress callback.
+
+    Raises
+    ------
+    CoordinatorError
+        Bad arguments, a child that fails to start, or a mission that does not finish.
+    """
+    n_stages = _check(scenario, algorithm, stages)
+    team, spec = scenario.team, scenario.spec
+    assert team is not None and scenario.lattice is not None
+    n = team.n_vehicles
+    t_start = time.monotonic()
+    if transport == "memory":
+        field_ = scenario.lattice.field
+        name = mission or "memory"
+        result = run_lattice_memory_mission(
+            spec=spec, field=field_.rows, x_min=field_.x_min, positions=np.asarray(team.positions),
+            algorithm=algorithm, stages=n_stages, comm_range=team.comm_range, mission=name,
+            budget_s=budget_s, on_stage=on_stage,
+        )
+        traj, records, netsim, agents = result.trajectory, result.records, result.netsim, result.agents
+        processes: dict[str, Any] = {"netsim": None, "agents": []}
+        startup = 0.0
+    elif transport == "zenoh":
+        traj, records, netsim, processes, startup = _run_zenoh(
+            scenario, algorithm, n_stages, connect=connect, spawn=spawn, mission=mission, period_s=period_s,
+            budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s,
+        )
+        name = processes["mission"]
+        agents = []
+    else:
+        raise CoordinatorError(f"transport: expected 'zenoh' or 'memory', got {transport!r}")
+    wall = time.monotonic() - t_start
+    centralised = simulate(scenario, algorithm, stages=n_stages)
+    returns = collected_returns(scenario.lattice.field, traj)
+    return MissionReport(algorithm, transport, name, traj, returns, centralised, records, netsim,
+                         {k: v for k, v in processes.items() if k != "mission"}, startup, wall, agents)
+
+
+def _run_zenoh(
+    scenario: Scenario,
+    algorithm: str,
+    n_stages: int,
+    *,
+    connect: str | None,
+    spawn: bool,
+    mission: str | None,
+    period_s: float | None,
+    budget_s: float,
+    on_stage: Callable[[StageRecord], None] | None,
+    ready_timeout_s: float,
+) -> tuple[np.ndarray, list[StageRecord], dict, dict, float]:
+    from netsim.zenoh_transport import ZenohTransport, free_tcp_port
+
+    team, spec = scenario.team, scenario.spec
+    assert team is not None
+    n = team.n_vehicles
+    if spawn and scenario.path is None:
+        raise CoordinatorError("a spawned mission needs a scenario file the agents can load")
+    if not spawn and connect is None:
+        raise CoordinatorError("--no-spawn needs --connect ENDPOINT")
+    name = mission or (f"m{secrets.token_hex(4)}" if spawn else "coopsearch")
+    t0 = time.monotonic()
+    with Processes() as procs:
+        netsim_pid: int | None = None
+        if spawn:
+            endpoint = connect or f"tcp/127.0.0.1:{free_tcp_port()}"
+            child = procs.spawn(
+                "netsim", "netsim.relay",
+                ["--listen", endpoint, "--mission", name, "--agents", str(n),
+                 "--comm-range", repr(float(team.comm_range)), "--metric", "lateral"],
+                ready_line="READY", timeout_s=ready_timeout_s,
+            )
+            netsim_pid = child.pid
+            for i in range(n):
+                procs.spawn(f"agent {i}", "agent.main",
+                            ["--id", str(i), "--connect", endpoint, "--mission", name, str(scenario.path)])
+        else:
+            endpoint = connect  # type: ignore[assignment]
+        clock = StageClock(
+            mission=name, n_agents=n, stages=n_stages, initial=np.asarray(team.positions, dtype=float)[:, None],
+            lookahead=spec.lookahead, budget_s=budget_s, grace_s=max(0.5, budget_s * 0.5), period_s=period_s,
+            on_stage=on_stage, algorithm=algorithm,
+        )
+        try:
+            tr = ZenohTransport(name, Node.coordinator(), endpoint, clock.handle, connect_timeout=ready_timeout_s)
+        except NetsimError as exc:
+            raise LaunchError(f"cannot reach the netsim at {endpoint}: {exc}") from exc
+        with tr:
+            clock.bind(tr)
+            try:
+                tr.wait_for_peers([("agent", i) for i in range(n)], timeout=ready_timeout_s)
+            except NetsimError as exc:
+                dead = "; ".join(f"{c.name}: {' '.join(c.stderr_tail[-2:])}" for c in procs.failed())
+                raise LaunchError(f"agents did not come up within {ready_timeout_s:.0f} s{': ' + dead if dead else ''}") from exc
+            # Agents publish their start positions on connecting; give them one round trip.
+            tr.poll(0.05)
+            startup = time.monotonic() - t0
+            clock.start()
+            limit = n_stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
+            if not tr.run(until=lambda: clock.done, timeout=limit):
+                raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
+            netsim = tr.query_stats()
+            agent_pids = [clock.hellos.get(i) for i in range(n)]
+    processes = {"netsim": netsim_pid, "agents": agent_pids, "mission": name, "endpoint": endpoint}
+    traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
+    return traj, clock.records, netsim, processes, startup
