@@ -97,6 +97,7 @@ class AgentRunner:
             return
         if channel == "stage":
             if isinstance(msg, StageStart) and msg.sender == COORDINATOR:
+                self.protocol.algorithm = msg.algorithm
                 self._emit(self.protocol.begin_stage(msg.stage, now, now + msg.deadline_s), now)
             elif isinstance(msg, Shutdown) and msg.sender == COORDINATOR:
                 self.done = True

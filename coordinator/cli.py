@@ -38,7 +38,7 @@ from .simulate import SimulationResult, simulate
 __all__ = ["Command", "COMMAND_MODULES", "commands", "register", "build_parser", "main", "DEMO_ALGORITHMS", "DEMO_SCENARIO"]
 
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("coordinator.mission_cli",)
 
 #: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
 DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))

@@ -108,7 +108,7 @@ def run_lattice_memory_mission(
         runners.append(runner)
     clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos[:, None].astype(float),
                        lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,
-                       on_stage=on_stage)
+                       on_stage=on_stage, algorithm=algorithm)
     clock.bind(net.attach(Node.coordinator(), clock.handle))
     for r in runners:
         r.hello()

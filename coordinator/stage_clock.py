@@ -77,6 +77,8 @@ class StageClock:
         Mission HMAC key.
     on_stage : callable, optional
         Called with each finished :class:`StageRecord` (progress bars).
+    algorithm : str
+        The protocol every agent runs (sent in each StageStart).
     """
 
     def __init__(
@@ -92,8 +94,10 @@ class StageClock:
         period_s: float | None = None,
         key: bytes | None = None,
         on_stage: Callable[[StageRecord], None] | None = None,
+        algorithm: str = "optimal",
     ) -> None:
         self.mission = mission
+        self.algorithm = algorithm
         self.n = n_agents
         self.stages = stages
         self.budget_s = budget_s
@@ -135,7 +139,8 @@ class StageClock:
         assert self.transport is not None
         now = self.transport.now()
         self.current = StageRecord(k, now)
-        msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s)
+        msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,
+                         algorithm=self.algorithm)
         self.transport.publish("stage", encode(msg, self.key))
         self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
 
