@@ -1,0 +1,272 @@
+"""The netsim process: the mission's Zenoh router and its radio.
+
+Usage::
+
+    python -m netsim.relay --listen tcp/127.0.0.1:PORT --mission NAME --agents N \\
+        --comm-range R [--metric lateral|euclidean] [--faults FILE.toml] [--seed S] \\
+        [--key-file PATH] [--zenoh-config FILE.json5] [--stats-out FILE.json] [--watch-stdin]
+
+One session in ``mode: router`` both hosts the router (agents and the coordinator connect to it
+as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*``,
+``control/stage`` and ``netsim/fault``, routes each radio message through the
+:class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.transport.NetsimCore`) and republishes
+it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
+(one worker thread owns the state and a delay heap; Zenoh callbacks only enqueue). It answers
+``netsim/stats`` with the JSON statistics and holds the liveliness token ``alive/netsim/0``.
+
+Stdout carries exactly one line, ``READY <endpoint>``, once the router accepts connections;
+diagnostics go to stderr. SIGTERM/SIGINT (or EOF on stdin with ``--watch-stdin``, so that the
+relay dies with the process that spawned it) close the session and exit 0. Exit status 2: bad
+arguments, fault file or key; 1: the router could not start (e.g. port in use).
+
+The mission key (HMAC) comes from ``--key-file`` or ``$COOPSEARCH_KEY_FILE`` /
+``$COOPSEARCH_KEY``, never from the command line; with a key, unauthenticated traffic is
+rejected and counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import itertools
+import json
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from typing import Any, Sequence
+
+import zenoh
+
+from . import keys
+from .errors import NetsimError
+from .faults import FaultSchedule
+from .linkmodel import METRICS, LinkModel
+from .messages import load_key
+from .transport import NetsimCore
+from .zenoh_transport import open_session, router_config
+
+__all__ = ["Relay", "main"]
+
+_BLOCK = zenoh.CongestionControl.BLOCK
+
+
+class Relay:
+    """The router session plus the netsim worker thread (usable in-process too).
+
+    Parameters
+    ----------
+    core : NetsimCore
+        The netsim logic (link model, counters, rejections).
+    listen : str
+        Endpoint to listen on, e.g. ``tcp/127.0.0.1:7447``.
+    config_file : str, optional
+        Zenoh JSON5 configuration loaded first (authentication, TLS).
+    """
+
+    def __init__(self, core: NetsimCore, listen: str, *, config_file: str | None = None) -> None:
+        self.core = core
+        self.listen = listen
+        self._config_file = config_file
+        self._q: queue.SimpleQueue[tuple[str, str, bytes, float]] = queue.SimpleQueue()
+        self._delayed: list[tuple[float, int, int, bytes]] = []
+        self._dseq = itertools.count()
+        self._lock = threading.Lock()  # core state: worker thread vs stats queries
+        self._stopping = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._session: zenoh.Session | None = None
+        self.started = time.monotonic()
+        self.forwarded = 0
+
+    def start(self) -> None:
+        """Open the router and start routing.
+
+        Raises
+        ------
+        TransportError
+            If the router cannot listen on the endpoint.
+        """
+        m, n = self.core.mission, self.core.link.n_agents
+        self._session = s = open_session(router_config(self.listen,
+                                                       config_file=self._config_file))
+        try:
+            self._rx = [s.declare_publisher(keys.radio_rx(m, d), congestion_control=_BLOCK)
+                        for d in range(n)]
+            q = self._q
+
+            def enqueue(kind: str):
+                def cb(sample: zenoh.Sample) -> None:
+                    q.put((kind, str(sample.key_expr), sample.payload.to_bytes(),
+                           time.monotonic()))
+                return cb
+
+            self._subs = [
+                s.declare_subscriber(keys.radio_tx_all(m), enqueue("radio")),
+                s.declare_subscriber(keys.telemetry_all(m), enqueue("telemetry")),
+                s.declare_subscriber(keys.control_stage(m), enqueue("stage")),
+                s.declare_subscriber(keys.netsim_fault(m), enqueue("fault")),
+            ]
+            self._queryable = s.declare_queryable(keys.netsim_stats(m), self._on_query)
+            self._worker = threading.Thread(target=self._run, name="netsim-worker", daemon=True)
+            self._worker.start()
+            self._token = s.liveliness().declare_token(keys.alive(m, "netsim", 0))
+        except Exception:
+            self.close()
+            raise
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(query.key_expr, json.dumps(self.stats()).encode())
+        except zenoh.ZError as exc:  # the querier went away: nothing to answer
+            print(f"netsim: stats reply failed: {exc}", file=sys.stderr)
+
+    def stats(self) -> dict[str, Any]:
+        """The netsim statistics plus a ``relay`` section (uptime, forwarded, queued)."""
+        with self._lock:
+            s = self.core.stats()
+            s["relay"] = {"uptime_s": time.monotonic() - self.started,
+                          "forwarded": self.forwarded, "delayed_queued": len(self._delayed),
+                          "endpoint": self.listen}
+        return s
+
+    def _handle(self, kind: str, key: str, payload: bytes, t: float) -> None:
+        core = self.core
+        if kind == "radio":
+            try:
+                sender = keys.last_id(key)
+            except NetsimError:
+                core._reject("sender_mismatch")
+                return
+            for delay, dst in core.on_radio(sender, payload, t):
+                if delay <= 0.0:
+                    self._rx[dst].put(payload)
+                    self.forwarded += 1
+                else:
+                    heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
+        elif kind == "telemetry":
+            try:
+                core.on_telemetry(keys.last_id(key), payload)
+            except NetsimError:
+                core._reject("telemetry")
+        elif kind == "stage":
+            core.on_stage(payload, t)
+        elif kind == "fault":
+            err = core.on_fault(payload, t)
+            if err:
+                print(f"netsim: fault command refused: {err}", file=sys.stderr)
+
+    def _run(self) -> None:
+        while not self._stopping.is_set():
+            timeout = 0.2
+            if self._delayed:
+                timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
+            try:
+                item = self._q.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            try:
+                with self._lock:
+                    if item is not None:
+                        self._handle(*item)
+                    now = time.monotonic()
+                    while self._delayed and self._delayed[0][0] <= now:
+                        _, _, dst, payload = heapq.heappop(self._delayed)
+                        self._rx[dst].put(payload)
+                        self.forwarded += 1
+            except zenoh.ZError as exc:
+                if self._stopping.is_set():
+                    return
+                print(f"netsim: publish failed: {exc}", file=sys.stderr)
+
+    def close(self) -> None:
+        """Stop the worker and close the session (idempotent)."""
+        self._stopping.set()
+        if self._worker is not None and self._worker is not threading.current_thread():
+            self._worker.join(timeout=2.0)
+        if self._session is not None:
+            s, self._session = self._session, None
+            s.close()
+
+    def __enter__(self) -> Relay:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m netsim.relay",
+                                description="coopsearch netsim: Zenoh router + radio model")
+    p.add_argument("--listen", required=True, help="endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--mission", required=True, help="mission name ([A-Za-z0-9_-], <= 64)")
+    p.add_argument("--agents", required=True, type=int, help="team size N")
+    p.add_argument("--comm-range", required=True, type=float, help="communication range")
+    p.add_argument("--metric", choices=METRICS, default="lateral")
+    p.add_argument("--faults", metavar="FILE", help="fault schedule (TOML)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config (auth, TLS)")
+    p.add_argument("--stats-out", metavar="FILE", help="write the final stats JSON here")
+    p.add_argument("--watch-stdin", action="store_true",
+                   help="exit when stdin reaches EOF (dies with its parent)")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the netsim until SIGTERM/SIGINT; see the module docstring for the CLI."""
+    args = _parser().parse_args(argv)
+    try:
+        keys.validate_mission(args.mission)
+        if args.agents < 1 or args.agents > 4096:
+            raise NetsimError(f"--agents must be in 1..4096, got {args.agents}")
+        if math.isnan(args.comm_range) or args.comm_range < 0:
+            raise NetsimError(f"--comm-range must be >= 0, got {args.comm_range}")
+        faults = (FaultSchedule.from_toml_file(args.faults, args.agents)
+                  if args.faults else None)
+        link = LinkModel(args.agents, args.comm_range, args.metric, faults, args.seed)
+        core = NetsimCore(args.mission, link, load_key(args.key_file))
+    except NetsimError as exc:
+        print(f"netsim: error: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    relay = Relay(core, args.listen, config_file=args.zenoh_config)
+    try:
+        relay.start()
+    except NetsimError as exc:
+        print(f"netsim: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        if args.watch_stdin:
+            def watch() -> None:
+                try:
+                    while sys.stdin.buffer.read(4096):
+                        pass
+                finally:
+                    stop.set()
+            threading.Thread(target=watch, name="stdin-watch", daemon=True).start()
+        print(f"READY {args.listen}", flush=True)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        final = relay.stats()
+        relay.close()
+        if args.stats_out:
+            try:
+                with open(args.stats_out, "w", encoding="utf-8") as fh:
+                    json.dump(final, fh)
+            except OSError as exc:
+                print(f"netsim: cannot write {args.stats_out}: {exc}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

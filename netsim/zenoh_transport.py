@@ -1,0 +1,408 @@
+"""The Zenoh implementation of the transport seam, and Zenoh configuration helpers.
+
+A :class:`ZenohTransport` is a client session to the mission router (hosted by the netsim relay).
+Zenoh invokes callbacks on its own threads; they only push to a ``queue.SimpleQueue``. The
+handlers, the peer handler and the timers all run on the thread that calls :meth:`poll` /
+:meth:`run`, one at a time (the seam's contract).
+
+Every publisher uses ``CongestionControl.BLOCK`` (protocol traffic must not be dropped by a
+burst) and the default reliable channel. Declaration order gives a readiness guarantee: the
+subscribers are declared before the node's liveliness token, and the router processes one
+client's declarations in order, so once a peer sees ``alive/<role>/<id>`` the router already
+routes that node's inbox.
+
+Never fork a process that has an open session (use ``subprocess`` or the ``spawn`` start
+method), and always :meth:`close` (or use ``with``): an open session keeps the process alive.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import json
+import os
+import queue
+import socket
+import threading
+import time
+from typing import Any, Callable, Iterable, Mapping
+
+import zenoh
+
+from . import keys
+from .errors import NetsimError, TransportError
+from .transport import (RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish,
+                        check_radio)
+
+__all__ = [
+    "free_tcp_port",
+    "router_config",
+    "client_config",
+    "open_session",
+    "ZenohTimer",
+    "ZenohTransport",
+    "query_stats",
+]
+
+_BLOCK = zenoh.CongestionControl.BLOCK
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (another process may still take it: retry)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def _as_list(endpoints: str | Iterable[str]) -> list[str]:
+    eps = [endpoints] if isinstance(endpoints, str) else list(endpoints)
+    if not eps or not all(isinstance(e, str) and "/" in e for e in eps):
+        raise TransportError(f"invalid endpoints {endpoints!r}: expected e.g. "
+                             "'tcp/127.0.0.1:7447'")
+    return eps
+
+
+def _config(mode: str, key: str, endpoints: str | Iterable[str], config_file: str | None,
+            extra: Mapping[str, Any] | None) -> zenoh.Config:
+    try:
+        conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5(key, json.dumps(_as_list(endpoints)))
+        # Missions are wired explicitly; multicast scouting would join unrelated sessions.
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        for path, value in (extra or {}).items():
+            conf.insert_json5(path, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise TransportError(f"invalid zenoh configuration: {exc}") from exc
+    return conf
+
+
+def router_config(listen: str | Iterable[str], *, config_file: str | None = None,
+                  extra: Mapping[str, Any] | None = None) -> zenoh.Config:
+    """Configuration of a router listening on ``listen`` (e.g. ``tcp/127.0.0.1:7447``).
+
+    ``config_file`` (a Zenoh JSON5 file: users/passwords under ``transport/auth/usrpwd``, TLS
+    under ``transport/link/tls``) is loaded first; ``extra`` maps config paths to JSON values.
+    """
+    return _config("router", "listen/endpoints", listen, config_file, extra)
+
+
+def client_config(connect: str | Iterable[str], *, config_file: str | None = None,
+                  extra: Mapping[str, Any] | None = None) -> zenoh.Config:
+    """Configuration of a client of the router at ``connect`` (see :func:`router_config`)."""
+    return _config("client", "connect/endpoints", connect, config_file, extra)
+
+
+def open_session(conf: zenoh.Config, retry_s: float = 0.0) -> zenoh.Session:
+    """Open a session, retrying for up to ``retry_s`` seconds while the router is not up.
+
+    Raises
+    ------
+    TransportError
+        If it cannot be opened in time.
+    """
+    deadline = time.monotonic() + retry_s
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError as exc:
+            if time.monotonic() >= deadline:
+                raise TransportError(f"cannot open zenoh session: {exc}") from exc
+            time.sleep(0.05)
+
+
+class ZenohTimer:
+    """Handle of a timer of a :class:`ZenohTransport`."""
+
+    __slots__ = ("fn", "cancelled")
+
+    def __init__(self, fn: Callable[[], None]) -> None:
+        self.fn = fn
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        """Prevent the callback from running."""
+        self.cancelled = True
+
+
+class ZenohTransport:
+    """A node's client session to the mission router (implements the Transport seam).
+
+    Parameters
+    ----------
+    mission : str
+        Mission name.
+    node : Node
+        This process's identity.
+    connect : str or list of str
+        Router endpoint(s), e.g. ``tcp/127.0.0.1:7447``.
+    handler : callable
+        ``handler(channel, payload)`` for inbound messages (see :mod:`netsim.transport`).
+    peer_handler : callable, optional
+        ``peer_handler(role, id, alive)`` on liveliness changes of other nodes (including the
+        netsim, role ``"netsim"``); existing tokens are reported on start.
+    connect_timeout : float
+        Seconds to keep retrying while the router is not up.
+    config_file, extra_config
+        Passed to :func:`client_config` (authentication, TLS).
+    """
+
+    def __init__(self, mission: str, node: Node, connect: str | Iterable[str], handler: Handler,
+                 *, peer_handler: PeerHandler | None = None, connect_timeout: float = 10.0,
+                 config_file: str | None = None,
+                 extra_config: Mapping[str, Any] | None = None) -> None:
+        self.mission = keys.validate_mission(mission)
+        self.node = node
+        self._handler = handler
+        self._peer_handler = peer_handler
+        self._q: queue.SimpleQueue[tuple[Any, ...]] = queue.SimpleQueue()
+        self._timers: list[tuple[float, int, ZenohTimer]] = []
+        self._tseq = itertools.count()
+        self._tlock = threading.Lock()
+        self._stop = False
+        self.closed = False
+        self._session = open_session(client_config(connect, config_file=config_file,
+                                                   extra=extra_config), connect_timeout)
+        try:
+            self._declare()
+        except Exception as exc:
+            self._session.close()
+            raise TransportError(f"cannot declare zenoh entities: {exc}") from exc
+
+    def _declare(self) -> None:
+        s, m, node = self._session, self.mission, self.node
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        if node.role == "agent":
+            self._pubs = {
+                "radio": s.declare_publisher(keys.radio_tx(m, node.id), congestion_control=_BLOCK),
+                "telemetry": s.declare_publisher(keys.telemetry(m, node.id),
+                                                 congestion_control=_BLOCK),
+                "commit": s.declare_publisher(keys.control_commit(m, node.id),
+                                              congestion_control=_BLOCK),
+                "hello": s.declare_publisher(keys.control_hello(m, node.id),
+                                             congestion_control=_BLOCK),
+            }
+            subs = {"radio": keys.radio_rx(m, node.id), "stage": keys.control_stage(m)}
+        else:
+            self._pubs = {
+                "stage": s.declare_publisher(keys.control_stage(m), congestion_control=_BLOCK),
+                "fault": s.declare_publisher(keys.netsim_fault(m), congestion_control=_BLOCK),
+            }
+            subs = {"telemetry": keys.telemetry_all(m), "commit": keys.control_commit_all(m),
+                    "hello": keys.control_hello_all(m)}
+        assert set(subs) == set(RECEIVES[node.role])
+        q = self._q
+        self._subs = [s.declare_subscriber(key, self._make_cb(ch, q)) for ch, key in subs.items()]
+        if self._peer_handler is not None:
+            self._live_sub = s.liveliness().declare_subscriber(
+                keys.alive_all(m), self._on_alive, history=True)
+        # Last: seeing this token means our subscribers are routed (see module docstring).
+        self._token = s.liveliness().declare_token(keys.alive(m, node.role, node.id))
+
+    @staticmethod
+    def _make_cb(channel: str, q: queue.SimpleQueue) -> Callable[[zenoh.Sample], None]:
+        def cb(sample: zenoh.Sample) -> None:
+            q.put(("msg", channel, sample.payload.to_bytes()))
+        return cb
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            role, ident = keys.parse_alive(str(sample.key_expr))
+        except NetsimError:
+            return
+        if (role, ident) != (self.node.role, self.node.id):
+            self._q.put(("peer", role, ident, sample.kind == zenoh.SampleKind.PUT))
+
+    # --- the seam -------------------------------------------------------------------------
+
+    def send_radio(self, dst: int, payload: bytes) -> None:
+        """Publish on ``radio/tx/<self>``; the netsim decides whether ``dst`` gets it."""
+        if self.closed:
+            raise TransportError("transport is closed")
+        check_radio(self.node, self.mission, dst, payload)
+        self._put("radio", payload)
+
+    def publish(self, channel: str, payload: bytes) -> None:
+        """Publish on a channel of this node's role."""
+        if self.closed:
+            raise TransportError("transport is closed")
+        check_publish(self.node, channel)
+        self._put(channel, payload)
+
+    def _put(self, channel: str, payload: bytes) -> None:
+        try:
+            self._pubs[channel].put(bytes(payload))
+        except zenoh.ZError as exc:
+            raise TransportError(f"publish on {channel!r} failed: {exc}") from exc
+
+    def now(self) -> float:
+        """Monotonic wall-clock seconds."""
+        return time.monotonic()
+
+    def call_later(self, delay: float, fn: Callable[[], None]) -> ZenohTimer:
+        """Run ``fn()`` on the polling thread after ``delay`` seconds (thread-safe)."""
+        t = ZenohTimer(fn)
+        with self._tlock:
+            heapq.heappush(self._timers, (time.monotonic() + check_delay(delay),
+                                          next(self._tseq), t))
+        self._q.put(("wake",))
+        return t
+
+    # --- driving --------------------------------------------------------------------------
+
+    def _run_due_timers(self) -> tuple[int, float | None]:
+        """Run due timers; return how many ran and when the next is due (None if none)."""
+        n = 0
+        while True:
+            with self._tlock:
+                if not self._timers:
+                    return n, None
+                due, _, t = self._timers[0]
+                if due > time.monotonic():
+                    return n, due
+                heapq.heappop(self._timers)
+            if not t.cancelled and not self.closed:
+                t.fn()
+                n += 1
+
+    def _dispatch(self, item: tuple[Any, ...]) -> int:
+        if item[0] == "msg":
+            self._handler(item[1], item[2])
+            return 1
+        if item[0] == "peer" and self._peer_handler is not None:
+            self._peer_handler(item[1], item[2], item[3])
+            return 1
+        return 0  # "wake"
+
+    def poll(self, timeout: float = 0.0) -> int:
+        """Run due timers and every queued inbound event, waiting up to ``timeout`` seconds
+        for the first one; returns the number of handler and timer calls made."""
+        deadline = time.monotonic() + timeout
+        n = 0
+        while not self.closed:
+            ran, nxt = self._run_due_timers()
+            n += ran
+            while not self.closed:  # drain what is already queued, without waiting
+                try:
+                    n += self._dispatch(self._q.get_nowait())
+                except queue.Empty:
+                    break
+            now = time.monotonic()
+            if n or self._stop or now >= deadline:
+                break
+            wait = deadline - now if nxt is None else min(deadline, nxt) - now
+            try:
+                n += self._dispatch(self._q.get(timeout=max(0.0, wait)))
+            except queue.Empty:
+                pass
+        return n
+
+    def run(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
+        """Poll until ``until()`` is true, :meth:`stop` is called, or ``timeout`` passes.
+
+        Returns
+        -------
+        bool
+            True if ``until()`` became true or stop was requested, False on timeout or close.
+        """
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            while not self.closed:
+                if self._stop or (until is not None and until()):
+                    return True
+                left = 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
+                if left <= 0:
+                    return False
+                self.poll(left)
+            return False
+        finally:
+            self._stop = False
+
+    def stop(self) -> None:
+        """Make :meth:`run` return (thread-safe)."""
+        self._stop = True
+        self._q.put(("wake",))
+
+    # --- extras ---------------------------------------------------------------------------
+
+    def peers(self, role: str | None = None, timeout: float = 1.0) -> set[tuple[str, int]]:
+        """The ``(role, id)`` of every live node (liveliness query through the router)."""
+        found = set()
+        try:
+            for reply in self._session.liveliness().get(keys.alive_all(self.mission, role),
+                                                        timeout=timeout):
+                if reply.ok is not None:
+                    try:
+                        found.add(keys.parse_alive(str(reply.ok.key_expr)))
+                    except NetsimError:
+                        pass
+        except zenoh.ZError as exc:
+            raise TransportError(f"liveliness query failed: {exc}") from exc
+        return found
+
+    def wait_for_peers(self, expected: Iterable[tuple[str, int]], timeout: float = 10.0) -> None:
+        """Block until every ``(role, id)`` in ``expected`` is alive.
+
+        Raises
+        ------
+        TransportError
+            Listing the missing ones after ``timeout`` seconds.
+        """
+        want = set(expected)
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = want - self.peers(timeout=min(1.0, max(0.1, deadline - time.monotonic())))
+            if not missing:
+                return
+            if time.monotonic() >= deadline:
+                raise TransportError(f"peers not alive after {timeout} s: {sorted(missing)}")
+            time.sleep(0.02)
+
+    def query_stats(self, timeout: float = 2.0) -> dict[str, Any]:
+        """The netsim's statistics (see :func:`query_stats`)."""
+        return query_stats(self._session, self.mission, timeout)
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying session (for extra declarations; do not close it directly)."""
+        return self._session
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._session.close()
+        except zenoh.ZError as exc:  # closing twice or a dead router: nothing left to do
+            raise TransportError(f"closing the session failed: {exc}") from exc
+
+    def __enter__(self) -> ZenohTransport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"ZenohTransport({self.mission!r}, {self.node}, pid={os.getpid()})"
+
+
+def query_stats(session: zenoh.Session, mission: str, timeout: float = 2.0) -> dict[str, Any]:
+    """Query ``netsim/stats`` of ``mission`` over ``session``; returns the decoded JSON.
+
+    Raises
+    ------
+    TransportError
+        If no netsim answers within ``timeout`` or the reply is not JSON.
+    """
+    try:
+        replies = list(session.get(keys.netsim_stats(mission), timeout=timeout))
+    except zenoh.ZError as exc:
+        raise TransportError(f"stats query failed: {exc}") from exc
+    for reply in replies:
+        if reply.ok is not None:
+            try:
+                return json.loads(reply.ok.payload.to_bytes())
+            except ValueError as exc:
+                raise TransportError(f"stats reply is not JSON: {exc}") from exc
+    raise TransportError(f"no netsim answered {keys.netsim_stats(mission)} within {timeout} s")
