@@ -179,6 +179,10 @@ class Relay:
                 if self._stopping.is_set():
                     return
                 print(f"netsim: publish failed: {exc}", file=sys.stderr)
+            except Exception as exc:  # a bug must not silently stop all routing
+                with self._lock:
+                    self.core._reject("internal_error")
+                print(f"netsim: internal error on {item!r:.80}: {exc!r}", file=sys.stderr)
 
     def close(self) -> None:
         """Stop the worker and close the session (idempotent)."""

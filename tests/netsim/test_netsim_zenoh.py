@@ -17,6 +17,7 @@ import pytest
 
 from netsim import messages as m
 from netsim.errors import TransportError
+from netsim.memory import MemoryNetwork
 from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
@@ -136,6 +137,19 @@ def test_relay_routes_by_range_counts_and_rejects(relay):
         assert st["per_stage"]["0"]["sent"] == 3
         assert st["rejected"] == {"malformed": 2, "sender_mismatch": 1}
         assert st["relay"]["forwarded"] == 2 and st["mission"] == MISSION
+        # the memory network, fed the same traffic, counts exactly the same
+        net = MemoryNetwork(MISSION, 3, 1.5)
+        mem = [net.attach(Node.agent(i), lambda c, p: None) for i in range(3)]
+        for i, x in enumerate([0, 1, 5]):
+            mem[i].publish("telemetry", m.encode(
+                m.Telemetry(mission=MISSION, sender=i, position=[float(x), 0.0])))
+        net.run_until_idle()
+        for src, dst, seq in [(0, 1, 1), (0, 2, 2), (1, 0, 3)]:
+            mem[src].send_radio(dst, ack(src, dst, seq=seq))
+        net.run_until_idle()
+        ms = net.stats()
+        assert (ms["totals"], ms["per_link"], ms["per_stage"]) == (
+            st["totals"], st["per_link"], st["per_stage"])
         with pytest.raises(TransportError):
             coord.t.send_radio(0, ack(0, 1))
     finally:
