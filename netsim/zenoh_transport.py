@@ -374,8 +374,8 @@ class ZenohTransport:
         self.closed = True
         try:
             self._session.close()
-        except zenoh.ZError as exc:  # closing twice or a dead router: nothing left to do
-            raise TransportError(f"closing the session failed: {exc}") from exc
+        except zenoh.ZError:  # a dead router: the session is gone either way (best effort)
+            pass
 
     def __enter__(self) -> ZenohTransport:
         return self

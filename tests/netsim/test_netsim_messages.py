@@ -303,3 +303,18 @@ def test_register_rejects_duplicates_and_plain_fields():
         class Unregistered(m.Message):
             KIND: ClassVar[str] = "unregistered"
         Unregistered(mission="t", sender=0)
+
+
+@pytest.mark.parametrize("data", [
+    b"\x91" * 1_000_000 + b"\xc0",          # deep nesting
+    b"\x81\xa1a" * 100_000 + b"\xc0",
+    b"\xdd\xff\xff\xff\xff",                 # array32 claiming 4 G elements
+    b"\xdf\xff\xff\xff\xff",                 # map32 likewise
+    b"\xc6\xff\xff\xff\xff",                 # bin32 of 4 GiB
+    b"\xd4\x01\x00",                         # ext type
+    b"",
+])
+def test_hostile_inputs_are_rejected_cheaply(data):
+    for fn in (m.decode, m.peek_header):
+        with pytest.raises(MessageError):
+            fn(data)
