@@ -63,7 +63,7 @@ class Case:
     def __repr__(self) -> str:  # printed by hypothesis / pytest on failure
         return (
             f"Case(spec={self.spec!r}, x_min={self.x_min}, positions={self.positions}, "
-            f"rows={(self.rows * 64).astype(int).tolist()}/64)"
+            f"rows={self.rows.tolist()})"
         )
 
 
@@ -83,11 +83,14 @@ def random_case(
     controls: tuple[int, ...] | None = None,
     band: tuple[float, float] | None = None,
     margin: int | None = None,
+    quantised: bool = True,
 ) -> Case:
     """A random stage with ``n`` vehicles and look-ahead ``lookahead``.
 
     The band, the spacings, the field's extent (often tight, so the field edges bind)
-    and the returns are drawn from ``seed``.
+    and the returns are drawn from ``seed``. ``quantised=False`` draws unrounded normal
+    returns instead (float sums then round: only the shared arithmetic convention makes
+    the implementations agree).
     """
     rng = np.random.default_rng(seed)
     if controls is None:
@@ -110,7 +113,8 @@ def random_case(
     x_min = int(rng.integers(-6, 7))
     positions = tuple(int(x_min + left + p) for p in pos)
     spec = LatticeSpec(tuple(controls), lookahead, lo, hi)
-    return Case(spec, x_min, q64(rng, (lookahead, width)), positions)
+    rows = q64(rng, (lookahead, width)) if quantised else rng.normal(size=(lookahead, width)) * 10.0 ** rng.integers(-3, 4)
+    return Case(spec, x_min, rows, positions)
 
 
 # --------------------------------------------------------------------------- enumeration
@@ -255,6 +259,8 @@ def ref_optimum(case: Case) -> Reference:
     """
     team = _Team(case)
     n = len(case.positions)
+    size = int(np.prod([len(p) for p in team.paths], dtype=np.float64))
+    assert size <= 5_000_000, f"ref_optimum is dense over the joint space: {size} plans is too many"
     vals = [np.asarray(v) for v in team.values]
     offs = [np.asarray([p for _, p in ps], dtype=np.int64) for ps in team.paths]
     full = [np.concatenate([np.full((o.shape[0], 1), x), o], axis=1) for o, x in zip(offs, case.positions)]

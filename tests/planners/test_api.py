@@ -63,13 +63,13 @@ def check_all_algorithms(ref, case) -> dict[str, float]:  # noqa: ANN001
     return out
 
 
-@pytest.mark.parametrize("seed", range(150))
+@pytest.mark.parametrize("seed", range(300))
 def test_every_algorithm_seeded(ref, seed: int) -> None:
     n, lookahead = 1 + seed % 3, 1 + (seed // 3) % 3
     check_all_algorithms(ref, ref.random_case(seed, n, lookahead))
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=250, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 3), lookahead=st.integers(1, 3))
 def test_every_algorithm_hypothesis(ref, seed: int, n: int, lookahead: int) -> None:
     check_all_algorithms(ref, ref.random_case(seed, n, lookahead))

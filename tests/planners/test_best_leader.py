@@ -33,7 +33,18 @@ def check_best_leader(ref, case) -> None:  # noqa: ANN001
         )
     paths = ref.index_paths(case, lat.choices)
     assert not ref.plan_problems(case, paths)
-    assert ref.plan_value(case, paths) == lat.value
+    # The wave's value is accumulated from the leader outwards (documented convention),
+    # which equals the chain-order team return whenever the sums are exact.
+    r = [ref.path_value(case.x_min, case.rows, tuple(int(x) for x in p)) for p in paths]
+    m = lat.leader
+    right = 0.0
+    for v in range(m, len(r)):
+        right += r[v]
+    left = 0.0
+    for v in range(m - 1, -1, -1):
+        left += r[v]
+    assert left + right == lat.value
+    assert ref.plan_value(case, paths) == pytest.approx(lat.value, rel=1e-12, abs=1e-12)
     assert lat.value <= chain_dp(problem).value
 
 
@@ -46,6 +57,12 @@ def test_best_leader_equals_reference(ref, seed: int) -> None:
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 4), lookahead=st.integers(1, 3))
 def test_best_leader_equals_reference_hypothesis(ref, seed: int, n: int, lookahead: int) -> None:
     check_best_leader(ref, ref.random_case(seed, n, lookahead))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_unrounded_returns(ref, seed: int) -> None:
+    """Unrounded returns: the shared accumulation order keeps every version bit-identical."""
+    check_best_leader(ref, ref.random_case(4000 + seed, 1 + seed % 4, 1 + (seed // 4) % 3, quantised=False))
 
 
 @pytest.mark.parametrize("seed", range(8))

@@ -55,6 +55,12 @@ def test_best_paths_equal_reference_hypothesis(ref, seed: int, n: int, lookahead
     check_best_paths(ref, ref.random_case(seed, n, lookahead))
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_unrounded_returns(ref, seed: int) -> None:
+    """Unrounded returns: the shared accumulation order keeps every version bit-identical."""
+    check_best_paths(ref, ref.random_case(4000 + seed, 1 + seed % 4, 1 + (seed // 4) % 3, quantised=False))
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_best_paths_lattice_equals_generic_larger(ref, seed: int) -> None:
     """N up to 7, L = 4 (|P| = 625): the DP-based and the candidate-set versions agree."""

@@ -76,6 +76,22 @@ def test_fast_equals_naive_random(ref, seed: int) -> None:
     _fast_vs_naive(ref, ref.random_case(500 + seed, n, lookahead, controls=controls))
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_unrounded_returns_follow_the_arithmetic_convention(ref, seed: int) -> None:
+    """Unrounded returns (float sums round): every implementation still agrees bit for bit.
+
+    ``fl(x + R)`` is monotone in ``x``, so the DP's value is exactly the best chain-order
+    sum; the choices agree too unless a rounding tie occurs (which these draws avoid).
+    """
+    case = ref.random_case(7000 + seed, 1 + seed % 3, 1 + (seed // 3) % 3, quantised=False)
+    problem = lattice_problem(case.spec, case.window, np.asarray(case.positions))
+    expected = ref.ref_optimum(case)
+    if expected.choices is None:
+        return
+    got = [impl(problem) for impl in IMPLS.values()]
+    assert all((g.value, g.choices) == (expected.value, expected.choices) for g in got), repr(case)
+
+
 # --------------------------------------------------------------------------- forward step
 
 

@@ -61,6 +61,11 @@ def test_best_myopic_paths_equal_enumeration_hypothesis(ref, seed: int, lookahea
     check_myopic(ref, ref.random_case(seed, 1, lookahead))
 
 
+@pytest.mark.parametrize("seed", range(20))
+def test_best_myopic_paths_unrounded_returns(ref, seed: int) -> None:
+    check_myopic(ref, ref.random_case(seed, 1, 1 + seed % 5, quantised=False))
+
+
 def check_constrained(ref, case, rng: np.random.Generator) -> None:  # noqa: ANN001
     """Vehicle 1 constrained by paths of vehicle 0 (side "left") and vice versa ("right")."""
     spec = case.spec
@@ -91,6 +96,12 @@ def test_best_constrained_paths_equal_enumeration(ref, seed: int) -> None:
 @given(seed=st.integers(0, 2**32 - 1), lookahead=st.integers(1, 4))
 def test_best_constrained_paths_equal_enumeration_hypothesis(ref, seed: int, lookahead: int) -> None:
     check_constrained(ref, ref.random_case(seed, 2, lookahead), np.random.default_rng(seed))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_best_constrained_paths_unrounded_returns(ref, seed: int) -> None:
+    case = ref.random_case(seed, 2, 1 + seed % 4, quantised=False)
+    check_constrained(ref, case, np.random.default_rng(seed))
 
 
 def test_constrained_by_a_neighbour_out_of_band(ref) -> None:
