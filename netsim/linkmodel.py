@@ -67,7 +67,8 @@ class Verdict:
 
     @property
     def delayed(self) -> bool:
-        return any(d > 0.0 for d in self.delays)
+        """Whether a fault delayed the (first) delivery; a duplicate's gap is not a delay."""
+        return bool(self.delays) and self.delays[0] > 0.0
 
 
 _DELIVER = Verdict((0.0,))

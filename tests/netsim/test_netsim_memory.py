@@ -311,3 +311,51 @@ def test_throughput(record_property):
     print(f"memory network: {rate:,.0f} radio msgs/s, {stages / dt:,.0f} stages/s "
           f"({t.net.events / dt:,.0f} events/s)")
     assert stages / dt > 200  # generous floor for slow CI machines
+
+
+_link = st.one_of(st.just({}), st.tuples(st.integers(0, 3), st.integers(0, 3)).filter(
+    lambda ab: ab[0] != ab[1]).map(lambda ab: {"a": ab[0], "b": ab[1]}))
+_window = st.fixed_dictionaries({}, optional={"from_stage": st.integers(0, 3),
+                                              "until_time": st.floats(0.001, 0.05)})
+_fault = st.one_of(
+    st.builds(lambda l, w, p: {"kind": "loss", "p": p, **l, **w}, _link, _window,
+              st.floats(0, 1)),
+    st.builds(lambda l, w, p: {"kind": "duplicate", "p": p, "gap_s": 1e-4, **l, **w}, _link,
+              _window, st.floats(0, 1)),
+    st.builds(lambda l, w, d: {"kind": "delay", "delay_s": d, "jitter_s": d, **l, **w}, _link,
+              _window, st.floats(0, 0.01)),
+    st.builds(lambda l, w, p: {"kind": "reorder", "p": p, "max_delay_s": 0.01, **l, **w},
+              _link, _window, st.floats(0, 1)),
+    st.builds(lambda w, p: {"kind": "burst_loss", "p_enter": p, "p_exit": 0.5, **w}, _window,
+              st.floats(0, 1)),
+    st.builds(lambda w: {"kind": "partition", "groups": [[0, 1]], **w}, _window),
+    st.builds(lambda w, a: {"kind": "crash", "agent": a, **w}, _window, st.integers(0, 3)),
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_fault, max_size=5), st.integers(0, 2**31),
+       st.lists(st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 5)),
+                min_size=1, max_size=80))
+def test_reported_counts_equal_link_model_decisions_under_random_faults(faults, seed, sends):
+    schedule = FaultSchedule.from_toml_dict({"fault": faults}, n_agents=4)
+    link = RecordingLink(4, 2.0, "lateral", schedule, seed=seed)
+    t = Team([0, 1, 2, 3.5], link=link)
+    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
+                                                   deadline_s=1.0)))
+    t.net.run_until_idle()
+    for k, (a, b, stage) in enumerate(sends):
+        if a != b:
+            t.agents[a].send_radio(b, ack(a, b, stage, k))
+            t.net.run_until(t.net.now() + 1e-3)
+    t.net.run_until_idle()
+    v = link.verdicts
+    s = t.net.stats()
+    tot = s["totals"]
+    assert len(t.radio()) == sum(len(x.delays) for x in v) == tot["delivered"] + tot["duplicated"]
+    assert tot["dropped_range"] == sum(x.reason == "range" for x in v)
+    assert tot["dropped_fault"] == sum(x.reason in ("fault", "loss") for x in v)
+    assert tot["delayed"] == sum(x.delayed for x in v)
+    effects = sum(f["dropped"] for f in s["faults"])
+    assert effects == tot["dropped_fault"]
+    json.dumps(s)
