@@ -1,0 +1,618 @@
+"""Plan a plane-world scenario (paper Example 2) end to end: ``coopsearch simulate PLANE.toml``.
+
+Look-ahead ``L = 1``: one decision is a whole waypoint path, so "simulating" a plane
+scenario is a single planning step.  The pipeline is
+
+1. :func:`load_plane_world` reads the scenario's ``[plane]`` table (``docs/plane.md``)
+   into a :class:`~planners.plane.world.PlaneWorld`;
+2. :func:`~planners.plane.candidates.team_candidates` builds every UAV's k best Voronoi
+   paths (the decision set), sampled at common instants under the uniform front;
+3. :func:`plane_problem` turns them into a generic :class:`~planners.ChainProblem`
+   (euclidean metric, the world's ``A_lo`` / ``A_hi``, every endpoint label 0 because
+   every path of a UAV ends at its goal);
+4. :func:`planners.plan_candidates` solves it with the named algorithm.
+
+:func:`simulate_plane` runs 2-4 and returns a :class:`PlaneResult`;
+:func:`export_problem` writes step 3 in the ``"candidates"`` problem format of
+``coopsearch plan`` so anyone can re-check the optimum.
+
+With all endpoint labels equal, ``best-paths`` (Algorithm 6.1) keeps one candidate per
+vehicle and degenerates to the leader-1 wave of ``best-leader`` (Algorithm 5.1); it runs,
+but is only meaningful where endpoints differ (the lattice world).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from planners import (
+    ALGORITHMS,
+    CandidateSet,
+    ChainProblem,
+    InfeasibleError as PlannerInfeasible,
+    Plan,
+    PlannerError,
+    explicit_problem,
+    plan_candidates,
+)
+from planners.plane.candidates import VehicleCandidates, team_candidates
+from planners.plane.returns import decode_return
+from planners.plane.world import PlaneWorld, PlaneWorldError, random_world, world_from_mapping
+
+from .errors import InfeasibleError, ScenarioError
+from .scenario import Scenario
+from .validate import Table
+
+__all__ = [
+    "EXPLICIT_KEYS",
+    "SETTING_KEYS",
+    "RANDOM_KEYS",
+    "HEURISTICS",
+    "UavResult",
+    "PlaneResult",
+    "plane_world_from_table",
+    "load_plane_world",
+    "plane_problem",
+    "simulate_plane",
+    "export_problem",
+    "write_problem",
+    "format_plane",
+]
+
+#: Keys of an explicit ``[plane]`` world (besides :data:`SETTING_KEYS`).
+EXPLICIT_KEYS: tuple[str, ...] = ("area", "threats", "threat_radii", "targets", "starts", "goals")
+#: Planner settings allowed in ``[plane]`` for both explicit and random worlds.
+SETTING_KEYS: tuple[str, ...] = (
+    "sensor_width",
+    "min_separation",
+    "max_separation",
+    "k",
+    "threat_weight",
+    "samples",
+)
+#: Keys of ``[plane.random]`` (the parameters of :func:`planners.plane.world.random_world`).
+RANDOM_KEYS: tuple[str, ...] = (
+    "seed",
+    "n_vehicles",
+    "n_threats",
+    "n_targets",
+    "width",
+    "height",
+    "spacing",
+    "threat_radius",
+    "margin",
+)
+#: Algorithms that may find no feasible plan where one exists; they fall back to ``optimal``.
+HEURISTICS: tuple[str, ...] = ("best-leader", "best-paths")
+
+# random_world names the world field it failed on; these belong to [plane.random] keys.
+_RANDOM_ERROR_KEYS: dict[str, str] = {
+    "area": "width",
+    "starts": "n_vehicles",
+    "threats": "n_threats",
+    "targets": "n_targets",
+}
+
+Array = npt.NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _world_error(exc: PlaneWorldError, source: str, keys: Mapping[str, str]) -> ScenarioError:
+    """``"name: why"`` from the plane world -> ScenarioError naming the scenario key."""
+    name, sep, rest = str(exc).partition(": ")
+    if sep:
+        return ScenarioError(rest, source=source, key=keys.get(name, f"plane.{name}"))
+    return ScenarioError(str(exc), source=source, key="plane")
+
+
+def plane_world_from_table(data: Mapping[str, Any], source: str = "<plane>") -> PlaneWorld:
+    """Build a :class:`PlaneWorld` from a parsed ``[plane]`` table.
+
+    Parameters
+    ----------
+    data : Mapping
+        The ``[plane]`` table: either an explicit world (:data:`EXPLICIT_KEYS`, of which
+        ``area``, ``threats``, ``targets`` and ``starts`` are required) or a
+        ``random`` sub-table (:data:`RANDOM_KEYS`, ``seed`` required), plus optional
+        :data:`SETTING_KEYS` in both cases.
+    source : str
+        File name for messages.
+
+    Returns
+    -------
+    PlaneWorld
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the dotted key (``plane.targets``, ``plane.k``,
+        ``plane.random.n_threats``, ...): unknown or missing keys, explicit and random
+        geometry mixed, targets / starts / goals outside the area, fewer than two
+        threats, ``k < 1``, and every other check of :class:`PlaneWorld`.
+
+    Notes
+    -----
+    O(size of the table) plus the world's validation.  Format: ``docs/plane.md``.
+    """
+    if not isinstance(data, Mapping):
+        raise ScenarioError("expected a table", source=source, key="plane")
+    top = Table(data, source, "plane")
+    top.reject_unknown((*EXPLICIT_KEYS, *SETTING_KEYS, "random"))
+    settings = {k: data[k] for k in SETTING_KEYS if k in data}
+    if "random" not in data:
+        try:
+            return world_from_mapping(dict(data))
+        except PlaneWorldError as exc:
+            raise _world_error(exc, source, {}) from exc
+    mixed = [k for k in EXPLICIT_KEYS if k in data]
+    if mixed:
+        raise top.error(mixed[0], "give either an explicit world or a [plane.random] table, not both")
+    r = top.table("random")
+    r.reject_unknown(RANDOM_KEYS)
+    kwargs: dict[str, Any] = {
+        "n_vehicles": r.integer("n_vehicles", 3, minimum=1),
+        "n_threats": r.integer("n_threats", 20, minimum=0),
+        "n_targets": r.integer("n_targets", 15, minimum=0),
+        "width": r.number("width", 10.0, positive=True),
+        "height": r.number("height", 10.0, positive=True),
+        "spacing": r.number("spacing", 1.0, positive=True),
+        "threat_radius": r.number("threat_radius", 0.0, minimum=0),
+        "margin": r.number("margin", 0.5, minimum=0),
+    }
+    seed = r.integer("seed", minimum=0)
+    keys = {name: f"plane.random.{key}" for name, key in _RANDOM_ERROR_KEYS.items()}
+    keys.update({k: f"plane.random.{k}" for k in RANDOM_KEYS})
+    try:
+        return random_world(seed, **kwargs, **settings)
+    except PlaneWorldError as exc:
+        raise _world_error(exc, source, keys) from exc
+
+
+def load_plane_world(scenario: Scenario) -> PlaneWorld:
+    """The :class:`PlaneWorld` of a loaded plane scenario (``scenario.world == "plane"``).
+
+    Raises
+    ------
+    ScenarioError
+        Not a plane scenario, or the ``[plane]`` table is invalid (see
+        :func:`plane_world_from_table`).
+    """
+    if scenario.world != "plane" or "plane" not in scenario.tables:
+        raise ScenarioError(
+            f"expected a plane scenario (a [plane] table), this is a {scenario.world} one", source=scenario.source
+        )
+    return plane_world_from_table(scenario.tables["plane"], scenario.source)
+
+
+# --------------------------------------------------------------------------- planning
+
+
+def plane_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -> ChainProblem:
+    """The generic chain problem of a plane world's candidate sets.
+
+    Parameters
+    ----------
+    world : PlaneWorld
+    candidates : sequence of VehicleCandidates
+        One per UAV, in start order (the chain order ``x_1 < ... < x_N``).
+
+    Returns
+    -------
+    ChainProblem
+        Euclidean metric, band ``(world.min_separation, world.max_separation)``,
+        returns = the exact lexicographic returns, endpoint labels all 0.
+
+    Raises
+    ------
+    InfeasibleError
+        If some UAV has no candidate (its goal is unreachable): no joint plan exists.
+
+    Notes
+    -----
+    O(N K^2 S) for the pair checks (:func:`planners.explicit_problem`).
+    """
+    empty = [c.vehicle for c in candidates if c.k == 0]
+    if empty:
+        raise InfeasibleError(
+            f"UAV {empty[0] + 1} has no candidate path (its goal is unreachable without crossing a threat radius)"
+        )
+    sets = [CandidateSet(c.samples, c.returns, np.zeros(c.k, dtype=np.int64)) for c in candidates]
+    return explicit_problem(sets, world.min_separation, world.max_separation, metric="euclidean")
+
+
+@dataclass(frozen=True, eq=False)
+class UavResult:
+    """The chosen path of one UAV.
+
+    Attributes
+    ----------
+    vehicle : int
+        UAV index n (0-based, start order).
+    choice : int
+        Index of the chosen candidate in the UAV's set (0 = cheapest graph cost).
+    n_candidates : int
+        Size K of the UAV's candidate set.
+    targets : tuple of int
+        Indices (0-based, into ``world.targets``) of the targets the path senses.
+    length_km : float
+        Path length.
+    waypoints : numpy.ndarray, shape (m, 2), read-only
+        Waypoint polyline, start to goal.
+    """
+
+    vehicle: int
+    choice: int
+    n_candidates: int
+    targets: tuple[int, ...]
+    length_km: float
+    waypoints: Array
+
+    @property
+    def n_targets(self) -> int:
+        """Number of targets sensed."""
+        return len(self.targets)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready dict (see :meth:`PlaneResult.to_json`)."""
+        return {
+            "vehicle": self.vehicle,
+            "choice": self.choice,
+            "candidates": self.n_candidates,
+            "targets_sensed": self.n_targets,
+            "targets": list(self.targets),
+            "length_km": self.length_km,
+            "waypoints": self.waypoints.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneResult:
+    """The outcome of planning a plane scenario.
+
+    Attributes
+    ----------
+    algorithm : str
+        The algorithm asked for (``plan.fallback`` says if another one produced the plan).
+    world : PlaneWorld
+    candidates : tuple of VehicleCandidates
+        Every UAV's candidate set (for plots and :func:`export_problem`).
+    problem : ChainProblem
+        The generic problem that was solved.
+    plan : Plan
+        ``plan.choices`` index each UAV's candidates; ``plan.team_return`` is the exact
+        encoded team return.
+    uavs : tuple of UavResult
+        Per UAV: targets sensed, length, waypoints, chosen index.
+    team_targets : int
+        Targets sensed summed over the UAVs (a target seen by several UAVs counts for
+        each): the paper's primary objective.
+    distinct_targets : int
+        Targets sensed by at least one UAV.
+    total_length_km : float
+        Sum of the path lengths: the secondary objective.
+    candidate_time_s, problem_time_s, plan_time_s : float
+        Wall-clock time of candidate generation (0 if candidates were supplied), of the
+        pair-feasibility build, and of planning (including a failed heuristic attempt
+        before a fallback).
+    """
+
+    algorithm: str
+    world: PlaneWorld
+    candidates: tuple[VehicleCandidates, ...]
+    problem: ChainProblem
+    plan: Plan
+    uavs: tuple[UavResult, ...]
+    team_targets: int
+    distinct_targets: int
+    total_length_km: float
+    candidate_time_s: float
+    problem_time_s: float
+    plan_time_s: float
+
+    @property
+    def choices(self) -> tuple[int, ...]:
+        """Chosen candidate index per UAV."""
+        return tuple(int(c) for c in self.plan.choices)
+
+    @property
+    def total_time_s(self) -> float:
+        """Candidate generation + problem build + planning."""
+        return self.candidate_time_s + self.problem_time_s + self.plan_time_s
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict.
+
+        Keys: ``algorithm``, ``fallback``, ``leader``, ``team_return``, ``choices``,
+        ``team_targets``, ``distinct_targets``, ``total_length_km``, ``uavs`` (one
+        :meth:`UavResult.to_json` each), ``timings_s`` (``candidates``, ``problem``,
+        ``plan``, ``total``) and ``world`` (sizes and settings).
+        """
+        w = self.world
+        return {
+            "algorithm": self.algorithm,
+            "fallback": self.plan.fallback,
+            "leader": self.plan.leader,
+            "team_return": self.plan.team_return,
+            "choices": list(self.choices),
+            "team_targets": self.team_targets,
+            "distinct_targets": self.distinct_targets,
+            "total_length_km": self.total_length_km,
+            "uavs": [u.to_json() for u in self.uavs],
+            "timings_s": {
+                "candidates": self.candidate_time_s,
+                "problem": self.problem_time_s,
+                "plan": self.plan_time_s,
+                "total": self.total_time_s,
+            },
+            "world": {
+                "n_vehicles": w.n_vehicles,
+                "n_threats": w.n_threats,
+                "n_targets": w.n_targets,
+                "k": w.k,
+                "samples": w.samples,
+                "sensor_width": w.sensor_width,
+                "min_separation": w.min_separation,
+                "max_separation": w.max_separation,
+                "threat_weight": w.threat_weight,
+            },
+        }
+
+
+def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
+    try:
+        return plan_candidates(problem, algorithm)
+    except PlannerInfeasible as exc:
+        if algorithm not in HEURISTICS:
+            raise InfeasibleError(f"{algorithm}: {exc}") from exc
+        if not fallback:
+            raise InfeasibleError(str(exc)) from exc  # the heuristic's message names it
+        reason = str(exc)
+    except PlannerError as exc:
+        raise ScenarioError(f"{algorithm}: {exc}") from exc
+    # Same rule as the lattice simulation: the exact optimum finds a plan whenever one exists.
+    try:
+        best = plan_candidates(problem, "optimal")
+    except PlannerInfeasible as exc:
+        raise InfeasibleError(f"no feasible joint plan: {reason}, and the exact optimum finds none either") from exc
+    return replace(best, algorithm=algorithm, fallback="optimal")
+
+
+def simulate_plane(
+    world: PlaneWorld,
+    algorithm: str,
+    *,
+    candidates: Sequence[VehicleCandidates] | None = None,
+    fallback: bool = True,
+) -> PlaneResult:
+    """Plan a plane scenario with one algorithm (L = 1: one decision = the whole path).
+
+    Parameters
+    ----------
+    world : PlaneWorld
+    algorithm : str
+        One of :data:`planners.ALGORITHMS`.
+    candidates : sequence of VehicleCandidates, optional
+        Precomputed ``team_candidates(world)`` (then ``candidate_time_s`` is 0).
+    fallback : bool
+        If a heuristic (:data:`HEURISTICS`) finds no feasible plan, use the exact
+        optimum instead and record ``plan.fallback = "optimal"`` (as the lattice
+        simulation does).  With False it raises instead.
+
+    Returns
+    -------
+    PlaneResult
+
+    Raises
+    ------
+    ScenarioError
+        Unknown algorithm (key ``algorithm``), or the planner refused the input (e.g.
+        brute force beyond its limit).
+    InfeasibleError
+        No feasible joint plan (a UAV without candidates, or no pair of candidates
+        keeping every adjacent distance inside the band), or the heuristic failed and
+        `fallback` is False.
+
+    Notes
+    -----
+    About 0.1-0.3 s for the paper's setting, dominated by candidate generation; the
+    planning itself takes well under a millisecond for ``optimal`` and ``best-leader``.
+    Paper Section 2, Example 2, and Sections 3 and 5.
+    """
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})", key="algorithm")
+    t0 = time.perf_counter()
+    if candidates is None:
+        try:
+            cands = tuple(team_candidates(world))
+        except ValueError as exc:  # a path beyond the exact-encoding cap ("length: ...")
+            raise ScenarioError(str(exc), key="plane") from exc
+        t_cand = time.perf_counter() - t0
+    else:
+        cands = tuple(candidates)
+        t_cand = 0.0
+    if len(cands) != world.n_vehicles:
+        raise ScenarioError(f"{len(cands)} candidate sets for {world.n_vehicles} UAVs", key="candidates")
+    t1 = time.perf_counter()
+    problem = plane_problem(world, cands)
+    t2 = time.perf_counter()
+    plan = _solve(problem, algorithm, fallback)
+    t3 = time.perf_counter()
+
+    uavs = []
+    seen = np.zeros(world.n_targets, dtype=bool)
+    total_len = 0.0
+    team = 0
+    for c, i in zip(cands, plan.choices, strict=True):
+        hit = c.sensed[int(i)]
+        seen |= hit
+        length = float(c.length[int(i)])
+        total_len += length
+        team += int(np.count_nonzero(hit))
+        uavs.append(
+            UavResult(
+                vehicle=c.vehicle,
+                choice=int(i),
+                n_candidates=c.k,
+                targets=tuple(int(j) for j in np.flatnonzero(hit)),
+                length_km=length,
+                waypoints=c.waypoints[int(i)],
+            )
+        )
+    # The encoded return must agree with the direct count (it is exact by construction).
+    assert int(decode_return(plan.team_return)[0]) == team
+    return PlaneResult(
+        algorithm=algorithm,
+        world=world,
+        candidates=cands,
+        problem=problem,
+        plan=plan,
+        uavs=tuple(uavs),
+        team_targets=team,
+        distinct_targets=int(np.count_nonzero(seen)),
+        total_length_km=total_len,
+        candidate_time_s=t_cand,
+        problem_time_s=t2 - t1,
+        plan_time_s=t3 - t2,
+    )
+
+
+# --------------------------------------------------------------------------- export
+
+
+def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -> dict[str, Any]:
+    """The ``"candidates"`` problem of ``coopsearch plan`` that :func:`simulate_plane` solves.
+
+    Parameters
+    ----------
+    world : PlaneWorld
+    candidates : sequence of VehicleCandidates
+        ``team_candidates(world)`` (or ``PlaneResult.candidates``).
+
+    Returns
+    -------
+    dict
+        ``{"kind": "candidates", "metric": "euclidean", "min_separation",
+        "max_separation", "vehicles": [{"candidates": [{"samples": [[x, y], ...],
+        "return": r}, ...]}, ...]}`` with plain Python floats.  JSON float output
+        round-trips exactly, so the file re-solves to the same team return and choices.
+
+    Raises
+    ------
+    InfeasibleError
+        If a UAV has no candidate (the format needs at least one per vehicle).
+
+    Notes
+    -----
+    O(N K S).  Returns are the exact lexicographic encoding
+    ``targets * 2**34 - length_mm`` (``docs/plane.md``).
+    """
+    empty = [c.vehicle for c in candidates if c.k == 0]
+    if empty:
+        raise InfeasibleError(f"UAV {empty[0] + 1} has no candidate path; nothing to export")
+    return {
+        "kind": "candidates",
+        "metric": "euclidean",
+        "min_separation": float(world.min_separation),
+        "max_separation": float(world.max_separation),
+        "vehicles": [
+            {
+                "candidates": [
+                    {"samples": c.samples[i].tolist(), "return": float(c.returns[i])} for i in range(c.k)
+                ]
+            }
+            for c in candidates
+        ],
+    }
+
+
+def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -> Path:
+    """Write :func:`export_problem` as one JSON document (``--export-problem FILE``).
+
+    Raises
+    ------
+    ScenarioError
+        The file cannot be written (key ``--export-problem``).
+    InfeasibleError
+        See :func:`export_problem`.
+    """
+    out = Path(path)
+    text = json.dumps(export_problem(world, candidates), allow_nan=False)
+    try:
+        out.write_text(text + "\n", encoding="utf-8")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ScenarioError(f"cannot write {str(out)!r}: {reason}", source="command line", key="--export-problem") from exc
+    return out
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _fmt_point(p: npt.ArrayLike) -> str:
+    x, y = (float(v) for v in np.asarray(p).reshape(2))
+    return f"({x:.2f}, {y:.2f})"
+
+
+def format_plane(result: PlaneResult, *, waypoints: bool = True) -> str:
+    """A readable report: settings, one row per UAV, team totals, timings, waypoints.
+
+    Parameters
+    ----------
+    result : PlaneResult
+    waypoints : bool
+        Also list every UAV's waypoints (km, 2 decimals).
+
+    Returns
+    -------
+    str
+        Plain text without a trailing newline.
+    """
+    w = result.world
+    plan = result.plan
+    head = [
+        f"algorithm       {result.algorithm}"
+        + (f" (fallback: {plan.fallback})" if plan.fallback else "")
+        + (f", leader UAV {plan.leader + 1}" if plan.leader is not None else ""),
+        f"world           {w.n_vehicles} UAVs, {w.n_threats} threats, {w.n_targets} targets, "
+        f"area {w.area[1] - w.area[0]:g} x {w.area[3] - w.area[2]:g} km",
+        f"settings        k = {w.k}, w = {w.sensor_width:g} km, separation ({w.min_separation:g}, "
+        f"{w.max_separation:g}) km, lambda = {w.threat_weight:g}, {w.samples} samples",
+    ]
+    headers = ["UAV", "path", "of K", "targets", "length km", "target ids"]
+    rows = [
+        [str(u.vehicle + 1), str(u.choice), str(u.n_candidates), str(u.n_targets), f"{u.length_km:.3f}",
+         " ".join(map(str, u.targets)) or "-"]
+        for u in result.uavs
+    ]
+    rows.append(["team", "", "", str(result.team_targets), f"{result.total_length_km:.3f}",
+                 f"{result.distinct_targets} distinct"])
+    widths = [max(len(r[i]) for r in [headers, *rows]) for i in range(len(headers))]
+    right = [True, True, True, True, True, False]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(c.rjust(wd) if r else c.ljust(wd) for c, wd, r in zip(cells, widths, right)).rstrip()
+
+    body = [line(headers), line(["-" * wd for wd in widths]), *(line(r) for r in rows)]
+    ms = 1e3
+    tail = [
+        f"team return     {plan.team_return:.0f}",
+        f"time            candidates {result.candidate_time_s * ms:.1f} ms, problem "
+        f"{result.problem_time_s * ms:.1f} ms, plan {result.plan_time_s * ms:.2f} ms, "
+        f"total {result.total_time_s * ms:.1f} ms",
+    ]
+    out = [*head, "", *body, "", *tail]
+    if waypoints:
+        out.append("")
+        for u in result.uavs:
+            out.append(f"UAV {u.vehicle + 1} waypoints: " + " ".join(_fmt_point(p) for p in u.waypoints))
+    return "\n".join(out)
