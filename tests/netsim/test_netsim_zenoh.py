@@ -160,6 +160,10 @@ def test_relay_routes_by_range_counts_and_rejects(relay):
 def test_stage_control_and_commit_channels(relay):
     agents, coord = setup_team(relay.endpoint, [0, 1, 2])
     try:
+        coord.t.wait_for_peers([("agent", 0), ("agent", 2), ("netsim", 0)], timeout=5)
+        assert {("agent", 1), ("coordinator", 0)} <= coord.t.peers()
+        with pytest.raises(TransportError, match="not alive"):
+            coord.t.wait_for_peers([("agent", 7)], timeout=0.2)
         coord.t.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
                                                         stage=1, deadline_s=1.0)))
         for a in agents:
