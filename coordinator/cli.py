@@ -142,7 +142,10 @@ def _configure_plan(p: argparse.ArgumentParser) -> None:
 def _configure_simulate(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO.toml", help="a lattice scenario (docs/formats.md)")
     add_algorithm_argument(p)
-    p.add_argument("--stages", type=positive_int, metavar="K", help="override [mission] stages")
+    p.add_argument("--stages", type=positive_int, metavar="K", help="override [mission] stages (lattice)")
+    p.add_argument(
+        "--export-problem", metavar="FILE", help="plane scenarios: also write the candidates problem solved"
+    )
     add_json_argument(p)
 
 
@@ -165,11 +168,25 @@ def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, lab
         return simulate(scenario, algorithm, on_stage=lambda rec: bar.advance())
 
 
+def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
+    # Imported here: the plane world pulls in scipy and networkx, which lattice runs never need.
+    from .plane_sim import format_plane, load_plane_world, simulate_plane, write_problem
+
+    if args.stages is not None:
+        raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
+    result = simulate_plane(load_plane_world(scenario), args.algorithm)
+    if args.export_problem:
+        write_problem(args.export_problem, result.world, result.candidates)
+    print(report.dumps(result.to_json()) if args.json else format_plane(result))
+    return 0
+
+
 def _run_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, stages=args.stages)
-    if scenario.world != "lattice":
-        # Plane scenarios (issue 3) plug in here, dispatching on scenario.world.
-        raise ScenarioError(f"{scenario.world} scenarios are not supported by simulate yet", source=scenario.source)
+    if scenario.world == "plane":
+        return _simulate_plane(scenario, args)
+    if args.export_problem:
+        raise ScenarioError("only plane scenarios export a problem", source="command line", key="--export-problem")
     result = _simulate_lattice(scenario, args.algorithm, json_out=args.json)
     print(report.dumps(result.to_json()) if args.json else report.format_simulation(result, scenario))
     return 0

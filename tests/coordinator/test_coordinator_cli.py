@@ -327,10 +327,22 @@ def test_bad_command_lines_exit_2(capsys: pytest.CaptureFixture[str], argv: list
     assert fragment in _one_line_error(err)
 
 
-def test_plane_scenario_is_refused_for_now(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    p = write(tmp_path, "plane.toml", "[plane]\nk = 5\n")
-    code, _, err = run(capsys, "simulate", p)
-    assert code == 2 and "plane" in _one_line_error(err)
+def test_plane_scenarios_dispatch_to_the_plane_world(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    exported = tmp_path / "exported.json"
+    code, out, err = run(capsys, "simulate", EXAMPLES / "plane.toml", "--json", "--export-problem", exported)
+    assert code == 0 and err == ""
+    planned = json.loads(out)
+    code, out, _ = run(capsys, "plan", exported, "--json")
+    assert code == 0
+    again = json.loads(out)
+    assert again["team_return"] == planned["team_return"] and again["choices"] == planned["choices"]
+    bad = write(tmp_path, "plane.toml", "[plane]\nk = 5\n")
+    code, _, err = run(capsys, "simulate", bad)
+    assert code == 2 and "plane." in _one_line_error(err)
+    code, _, err = run(capsys, "simulate", EXAMPLES / "plane.toml", "--stages", "2")
+    assert code == 2 and "--stages" in _one_line_error(err)
+    code, _, err = run(capsys, "simulate", EXAMPLES / "scenario.toml", "--export-problem", exported)
+    assert code == 2 and "--export-problem" in _one_line_error(err)
 
 
 def test_help_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
