@@ -39,6 +39,7 @@ from .keys import validate_mission
 
 __all__ = [
     "WIRE_VERSION",
+    "PROTOCOL_ALGORITHMS",
     "MAX_MESSAGE_BYTES",
     "MAX_ARRAY_ELEMENTS",
     "Spec",
@@ -470,15 +471,19 @@ def register(cls: type[Message]) -> type[Message]:
 _PATH = Array("f", shapes=((None, None),), optional=True)  # (L', D) contingency path
 _POINT = Array("n", shapes=((None,),), optional=True)
 _ATTEMPT = Int(lo=0, hi=1)  # 0: the requested algorithm; 1: the exact-optimum fallback
+PROTOCOL_ALGORITHMS = ("optimal", "best-leader", "best-paths")  # StageStart.algorithm
 
 
 @register
 @dataclass(frozen=True, kw_only=True, eq=False)
 class StageStart(Message):
-    """Coordinator -> agents: begin stage ``stage``; commit before ``deadline_s`` (mission time)."""
+    """Coordinator -> agents: begin stage ``stage`` with ``algorithm``; commit within
+    ``deadline_s`` seconds of receiving this (a budget, so no clocks need to agree)."""
 
     KIND: ClassVar[str] = "stage_start"
     deadline_s: float = spec(Float(lo=0.0))
+    # The protocol of this stage: every agent runs what the coordinator names.
+    algorithm: str = spec(Str(16, choices=PROTOCOL_ALGORITHMS), "optimal")
 
 
 @register
