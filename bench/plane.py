@@ -85,8 +85,9 @@ def _timed(
 
 def _stats(values: Sequence[float]) -> dict[str, float | None]:
     if not values:
-        return {"median": None, "mean": None, "max": None}
-    return {"median": statistics.median(values), "mean": statistics.fmean(values), "max": max(values)}
+        return {"median": None, "mean": None, "p95": None, "max": None}
+    p95 = statistics.quantiles(values, n=20, method="inclusive")[-1] if len(values) > 1 else values[0]
+    return {"median": statistics.median(values), "mean": statistics.fmean(values), "p95": p95, "max": max(values)}
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -308,12 +309,16 @@ def render(result: dict[str, Any]) -> str:
         ["time", "median ms", "max ms", "warm median", "warm max", "paper s"],
         [[label, *cells(key), f"{paper[p]:g}" if p else ""] for label, key, p in names],
     )
-    ok = lambda f: "met" if f else "MISSED"  # noqa: E731
-    goals = (
-        f"goals: whole plan < {g['whole_plan_max_s']} s {ok(g['whole_plan_ok'])}; chain DP < "
-        f"{g['planner_max_s'] * 1e3:g} ms {ok(g['chain_dp_ok'])}; best leader < {g['planner_max_s'] * 1e3:g} ms "
-        f"{ok(g['best_leader_ok'])} (by the maximum over scenarios of the cold times)"
-    )
+    def goal(label: str, key: str, limit: float, flag: bool) -> str:
+        st = tm[key]
+        return (f"{label} < {limit * 1e3:g} ms: {'met' if flag else 'MISSED'} "
+                f"(max {_ms(st['max'])} ms, p95 {_ms(st['p95'])} ms)")
+
+    goals = "goals, judged on the worst cold time over the scenarios:\n  " + "\n  ".join([
+        goal("whole plan", "whole", g["whole_plan_max_s"], g["whole_plan_ok"]),
+        goal("chain DP", "optimal cold", g["planner_max_s"], g["chain_dp_ok"]),
+        goal("best leader", "best-leader cold", g["planner_max_s"], g["best_leader_ok"]),
+    ])
     parts = [head, "", targets, "", agree, "", timing, "", goals]
     fig = result.get("figures")
     if fig:
