@@ -1,43 +1,77 @@
 """The UAV's protocol logic as a sans-I/O state machine.
 
 :class:`AgentProtocol` takes events in — a stage start, a decoded radio message, a
-timer tick, all stamped with the runner's ``now`` — and returns outputs: radio messages
-to send (:class:`~agent.rounds.Send`), the stage's committed plan (:class:`Committed`)
-and timer requests (:class:`WakeAt`). It never touches a socket or a clock; the runners
-of :mod:`agent.runner` (Zenoh) and :mod:`coordinator.memory_mission` (in-memory) bind it
-to a transport.
+neighbour's liveliness, a timer tick, all stamped with the runner's ``now`` — and
+returns outputs: radio messages to send (:class:`~agent.rounds.Send`), the stage's
+committed plan (:class:`Committed`) and timer requests (:class:`WakeAt`). It never
+touches a socket or a clock; :mod:`agent.runner` binds it to a transport.
 
-Stage discipline
-----------------
-* A message of the current stage is handed to the round; of a *later* stage it is
-  buffered (bounded) until that stage starts; of an *earlier* stage it is dropped and
-  counted (``stale``). Duplicates (same sender, stage and sequence number) are dropped
-  (``duplicate``); so are messages not addressed to this agent or not from a chain
-  neighbour (``not_neighbour``).
-* Every stage has a deadline. If the round has not decided by then, the agent commits
-  its *contingency*: the unexecuted rest of its last committed plan, then straight
-  flight (``u = 0``).
-* ``attempt`` numbers rounds inside a stage: attempt 1 is the fallback to the exact
-  optimum when a heuristic finds nothing feasible (see :mod:`agent.rounds`).
+A stage, for one agent
+----------------------
+1. **Link sensing.** The agent sends a :class:`Beacon` (carrying its contingency) to
+   each chain neighbour. A link is *up* for the stage once the neighbour's beacon has
+   arrived *and* our own beacon has been acknowledged, so both directions work; it is
+   *down* if that has not happened within the probe time (``probe_fraction`` of the
+   stage budget) or the neighbour's liveliness token is gone.
+2. **Planning.** Once both links are decided, the round of :mod:`agent.rounds` runs on
+   this agent's segment (the agents between two down links). Planning messages that
+   arrive earlier are held for it.
+3. **Commit** by the deadline: the round's decision, or else the *contingency* — the
+   unexecuted rest of the last committed plan, then straight flight (``u = 0``).
+
+Reliability. Beacons and planning messages are retransmitted every
+``retransmit_fraction`` of the budget until acknowledged (:class:`Ack`) or the stage
+ends; the receiver acknowledges every copy and processes one (duplicates are dropped by
+sender, stage and sequence number). A message of a *later* stage is held (bounded)
+until that stage starts; of an *earlier* stage it is dropped and counted (``stale``);
+so are messages not addressed to this agent or not from a chain neighbour.
+
+What is safe. With faults that start and end at stage boundaries (link down, one-way or
+both, partitions, range, crashes and restarts at stage boundaries) both ends of every
+link reach the same up/down verdict, each segment runs the exact algorithm on its own,
+and across every down link the right vehicle flies its contingency while the left one
+plans against it: no separation violation can occur (see ``docs/faults.md``). Losses
+inside a stage can make the two ends disagree; that residual risk is measured.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from netsim.messages import Message, Restart
+from netsim.messages import Ack, Beacon, Message, Restart
 
-from .rounds import Decide, Fallback, RoundContext, Send, make_round
+from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
 
-__all__ = ["Committed", "WakeAt", "AgentProtocol", "MAX_BUFFERED"]
+__all__ = ["Committed", "WakeAt", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", "LINK_DOWN", "LINK_UP"]
 
 #: Future-stage messages kept at most (beyond that they are dropped and counted).
-MAX_BUFFERED = 64
+MAX_BUFFERED = 256
+
+LINK_NONE, LINK_DOWN, LINK_UP = -1, 0, 1
+
+#: Message kinds that are acknowledged and retransmitted.
+RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"})
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Protocol timers as fractions of the stage budget.
+
+    Attributes
+    ----------
+    probe_fraction : float
+        A link not confirmed by then is down for the stage.
+    retransmit_fraction : float
+        Interval between retransmissions of an unacknowledged message.
+    """
+
+    probe_fraction: float = 0.25
+    retransmit_fraction: float = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,10 +83,12 @@ class Committed:
     stage : int
     plan : ndarray of float64, shape (L, D)
     contingency : bool
-        True when the round missed its deadline and the contingency was flown.
+        True when the round did not decide and the contingency was flown.
     detail : str
     attempt : int
         0 for the requested algorithm, 1 for the optimal fallback.
+    left_link, right_link : int
+        This agent's view of its links for the stage (-1 none, 0 down, 1 up).
     """
 
     stage: int
@@ -60,6 +96,8 @@ class Committed:
     contingency: bool
     detail: str
     attempt: int = 0
+    left_link: int = LINK_NONE
+    right_link: int = LINK_NONE
 
 
 @dataclass(frozen=True)
@@ -72,6 +110,42 @@ class WakeAt:
 Output = Send | Committed | WakeAt
 
 
+@dataclass
+class _Link:
+    peer: int
+    alive: bool = True
+    heard: bool = False
+    acked: bool = False
+    beacon_seq: int | None = None
+    status: int | None = None  # None until decided for the stage
+
+
+@dataclass
+class _Pending:
+    send: Send
+    next_at: float
+    tries: int = 1
+
+
+@dataclass
+class _Known:
+    """A neighbour's contingency as last heard: the path for stage ``stage``."""
+
+    stage: int
+    path: np.ndarray
+
+
+@dataclass
+class _StageState:
+    stage: int
+    deadline: float
+    probe_at: float
+    retransmit_s: float
+    links: dict[int, _Link] = field(default_factory=dict)
+    held: list[Message] = field(default_factory=list)
+    outbox: dict[int, _Pending] = field(default_factory=dict)
+
+
 class AgentProtocol:
     """One UAV's side of every planning protocol.
 
@@ -81,12 +155,14 @@ class AgentProtocol:
         Position of this vehicle in the chain, 0-based.
     n_agents : int
     algorithm : {"optimal", "best-leader", "best-paths"}
+        May be changed between stages (the coordinator names it in each StageStart).
     world : AgentWorld
         This vehicle's own sensing and dynamics.
     position : array_like, shape (D,)
         Initial position.
     mission : str
         Mission name, stamped on every message.
+    timing : Timing, optional
     """
 
     def __init__(
@@ -98,6 +174,7 @@ class AgentProtocol:
         world: AgentWorld,
         position: np.ndarray,
         mission: str,
+        timing: Timing | None = None,
     ) -> None:
         if not 0 <= index < n_agents:
             raise ValueError(f"agent index {index} outside 0..{n_agents - 1}")
@@ -106,123 +183,275 @@ class AgentProtocol:
         self.algorithm = algorithm
         self.world = world
         self.mission = mission
+        self.timing = timing or Timing()
         self.position = np.asarray(position, dtype=np.float64).reshape(-1)
         self.contingency = world.straight(self.position)
         self.stage = -1
-        self.deadline = float("inf")
         self.committed = True
         self.attempt = 0
         self.round = None
+        self.st: _StageState | None = None
         self.counters: Counter[str] = Counter()
         self._seq = itertools.count()
         self._seen: set[tuple[int, int, int]] = set()
-        self._buffer: list[Message] = []
+        self._future: list[Message] = []
+        self._alive = {p: True for p in (index - 1, index + 1) if 0 <= p < n_agents}
+        self._known: dict[int, _Known] = {}
 
     # -- events --------------------------------------------------------------------------
 
-    def begin_stage(self, stage: int, now: float, deadline: float) -> list[Output]:
-        """Start planning ``stage``; commit by ``deadline`` (runner time)."""
+    def begin_stage(self, stage: int, now: float, budget_s: float) -> list[Output]:
+        """Start planning ``stage`` at ``now`` with ``budget_s`` seconds to commit."""
         out: list[Output] = []
         if stage <= self.stage:
             self.counters["stale_stage_start"] += 1
             return out
         if not self.committed:
             out += self._commit_contingency("superseded by the next stage")
-        self.stage, self.deadline, self.committed, self.attempt = stage, deadline, False, 0
+        deadline = now + budget_s
+        self.stage, self.committed, self.attempt, self.round = stage, False, 0, None
+        self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
+                                   max(1e-6, self.timing.retransmit_fraction * budget_s))
         self._seen = {k for k in self._seen if k[1] >= stage}
-        self.round = make_round(self.algorithm, self._context())
-        out += self._apply(self.round.start())
-        pending, self._buffer = [m for m in self._buffer if m.stage == stage], [
-            m for m in self._buffer if m.stage > stage
-        ]
+        for peer, alive in self._alive.items():
+            link = st.links[peer] = _Link(peer, alive=alive)
+            if not alive:
+                link.status = LINK_DOWN
+            else:
+                c = self._context()
+                beacon = Beacon(**c.header(peer), contingency=self.contingency)
+                link.beacon_seq = beacon.seq
+                out += self._send(Send(peer, beacon), now)
+        pending, self._future = [m for m in self._future if m.stage == stage], [m for m in self._future if m.stage > stage]
         for msg in pending:
-            out += self._dispatch(msg)
+            out += self._dispatch(msg, now)
+        out += self._maybe_start(now)
         if not self.committed:
-            out.append(WakeAt(deadline))
+            out += [WakeAt(st.probe_at), WakeAt(deadline)]
         return out
 
     def receive(self, msg: Message, now: float) -> list[Output]:
         """Handle one decoded radio message."""
-        key = (msg.sender, msg.stage, msg.seq)
-        if key in self._seen:
-            self.counters["duplicate"] += 1
-            return []
-        if msg.recipient != self.index or msg.sender not in (self.index - 1, self.index + 1):
+        if msg.recipient != self.index or msg.sender not in self._alive:
             self.counters["not_neighbour"] += 1
             return []
         if msg.mission != self.mission:
             self.counters["wrong_mission"] += 1
             return []
-        self._seen.add(key)
-        if msg.stage < self.stage or (msg.stage == self.stage and self.committed and not isinstance(msg, Restart)):
+        out: list[Output] = []
+        if isinstance(msg, Ack):
+            self._on_ack(msg, now)
+            return self._maybe_start(now)
+        if msg.KIND in RELIABLE and msg.stage >= self.stage:
+            c = self._context()
+            ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
+                      seq=next(c.seq), acked_seq=msg.seq)
+            out.append(Send(msg.sender, ack))
+            self.counters["sent_ack"] += 1
+        key = (msg.sender, msg.stage, msg.seq)
+        if key in self._seen:
+            self.counters["duplicate"] += 1
+            return out
+        if msg.stage < self.stage:
             self.counters["stale"] += 1
-            return []
+            return out
+        self._seen.add(key)
         if msg.stage > self.stage:
-            if len(self._buffer) >= MAX_BUFFERED:
+            if len(self._future) >= MAX_BUFFERED:
                 self.counters["buffer_full"] += 1
-                return []
-            self.counters["buffered"] += 1
-            self._buffer.append(msg)
+                return out
+            self.counters["held_future"] += 1
+            self._future.append(msg)
+            return out
+        return out + self._dispatch(msg, now)
+
+    def peer(self, index: int, alive: bool, now: float) -> list[Output]:
+        """A chain neighbour's liveliness changed (its process died or came back)."""
+        if index not in self._alive:
             return []
-        return self._dispatch(msg)
+        self._alive[index] = alive
+        st = self.st
+        if alive or st is None or self.committed:
+            return []
+        link = st.links.get(index)
+        if link is None:
+            return []
+        self.counters["peer_lost"] += 1
+        if link.status is None:
+            link.status = LINK_DOWN
+            return self._maybe_start(now)
+        # Lost in the middle of planning: what it agreed to is unknowable; fly the contingency.
+        return self._commit_contingency(f"neighbour {index} lost mid-stage")
 
     def tick(self, now: float) -> list[Output]:
-        """Timer: fly the contingency if the deadline has passed without a decision."""
-        if not self.committed and now >= self.deadline:
+        """Timers: retransmissions, the probe time and the deadline."""
+        st = self.st
+        if st is None or self.committed:
+            return []
+        if now >= st.deadline:
             return self._commit_contingency("deadline")
-        return []
+        out: list[Output] = []
+        if now >= st.probe_at:
+            for link in st.links.values():
+                if link.status is None:
+                    link.status = LINK_DOWN
+                    self.counters["link_down"] += 1
+            out += self._maybe_start(now)
+        nxt = None
+        for p in st.outbox.values():
+            if p.next_at <= now:
+                out.append(p.send)
+                p.tries += 1
+                p.next_at = now + st.retransmit_s
+                self.counters["retransmit"] += 1
+            nxt = p.next_at if nxt is None else min(nxt, p.next_at)
+        if nxt is not None and not self.committed:
+            out.append(WakeAt(min(nxt, st.deadline)))
+        return out
+
+    def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> None:
+        """After a restart: the UAV is at ``position`` at ``stage`` and flies ``contingency`` in it."""
+        plan = np.asarray(contingency, dtype=np.float64)
+        self.stage, self.committed, self.st, self.round = stage, True, None, None
+        self.position = plan[0].copy()
+        self.contingency = self.world.roll(plan, 1)
+        self._future = [m for m in self._future if m.stage > stage]
 
     # -- internals -----------------------------------------------------------------------
 
-    def _context(self) -> RoundContext:
-        return RoundContext(
-            self.index, self.n_agents, self.stage, self.position, self.world, self.mission,
-            attempt=self.attempt, seq=self._seq,
-        )
+    def _context(self, segment: Segment | None = None) -> RoundContext:
+        seg = segment or Segment(first=True, last=True)
+        return RoundContext(self.index, self.n_agents, self.stage, self.position, self.world, self.mission,
+                            seg, attempt=self.attempt, seq=self._seq)
 
-    def _dispatch(self, msg: Message) -> list[Output]:
+    def _send(self, send: Send, now: float) -> list[Output]:
+        st = self.st
+        self.counters[f"sent_{send.message.KIND}"] += 1
+        if st is not None and send.message.KIND in RELIABLE:
+            st.outbox[send.message.seq] = _Pending(send, now + st.retransmit_s)
+            return [send, WakeAt(min(now + st.retransmit_s, st.deadline))]
+        return [send]
+
+    def _on_ack(self, msg: Ack, now: float) -> None:
+        st = self.st
+        if st is None or msg.stage != st.stage:
+            self.counters["stale_ack"] += 1
+            return
+        if st.outbox.pop(msg.acked_seq, None) is None:
+            self.counters["duplicate_ack"] += 1
+        link = st.links.get(msg.sender)
+        if link is not None and link.beacon_seq == msg.acked_seq:
+            link.acked = True
+            self._resolve(link)
+
+    def _resolve(self, link: _Link) -> None:
+        if link.status is None and link.heard and link.acked and link.alive:
+            link.status = LINK_UP
+
+    def _dispatch(self, msg: Message, now: float) -> list[Output]:
+        st = self.st
+        assert st is not None
+        if isinstance(msg, Beacon):
+            self._known[msg.sender] = _Known(msg.stage, msg.contingency)
+            link = st.links.get(msg.sender)
+            if link is not None:
+                link.heard = True
+                self._resolve(link)
+            return self._maybe_start(now)
+        if self.committed:
+            self.counters["late"] += 1
+            return []
+        if self.round is None:
+            st.held.append(msg)
+            return []
+        return self._deliver(msg, now)
+
+    def _deliver(self, msg: Message, now: float) -> list[Output]:
         attempt = int(getattr(msg, "attempt", 0))
         if attempt < self.attempt:
             self.counters["stale_attempt"] += 1
             return []
         out: list[Output] = []
         if attempt > self.attempt:
-            out += self._switch_to_fallback(start=False)
+            out += self._switch_to_fallback(now, start=False)
         if isinstance(msg, Restart):
-            if self.index > 0:
-                out += self._restart_upstream()
+            if self.round.ctx.segment.first:  # type: ignore[union-attr]
+                out += self._apply(self.round.start(), now)  # type: ignore[union-attr]
             else:
-                out += self._apply(self.round.start())  # type: ignore[union-attr]
+                out += self._restart_upstream(now)
             return out
-        out += self._apply(self.round.receive(msg))  # type: ignore[union-attr]
+        out += self._apply(self.round.receive(msg), now)  # type: ignore[union-attr]
         return out
 
-    def _switch_to_fallback(self, start: bool) -> list[Output]:
+    def _segment(self) -> Segment:
+        st = self.st
+        assert st is not None
+        left = st.links.get(self.index - 1)
+        right = st.links.get(self.index + 1)
+        first = left is None or left.status == LINK_DOWN
+        last = right is None or right.status == LINK_DOWN
+        fixed = None
+        right_path = None
+        if left is not None and left.status == LINK_DOWN:
+            fixed = self.contingency  # head of a segment: fly the contingency
+        if right is not None and right.status == LINK_DOWN and fixed is None:
+            known = self._known.get(self.index + 1)
+            if known is None:
+                fixed = self.contingency  # nothing known to plan against: fly our own
+            else:
+                right_path = self.world.roll(known.path, self.stage - known.stage)
+        return Segment(first=first, last=last, fixed=fixed, right_path=right_path)
+
+    def _link_view(self, peer: int) -> int:
+        st = self.st
+        link = None if st is None else st.links.get(peer)
+        if link is None:
+            return LINK_NONE
+        return LINK_UP if link.status == LINK_UP else LINK_DOWN
+
+    def _maybe_start(self, now: float) -> list[Output]:
+        st = self.st
+        if st is None or self.committed or self.round is not None:
+            return []
+        if any(link.status is None for link in st.links.values()):
+            return []
+        seg = self._segment()
+        if seg.first and seg.last and seg.fixed is not None:
+            return self._commit(seg.fixed, True, "isolated: contingency")
+        self.round = make_round(self.algorithm, self._context(seg))
+        out = self._apply(self.round.start(), now)
+        held, st.held = st.held, []
+        for msg in held:
+            if self.committed:
+                break
+            out += self._deliver(msg, now)
+        return out
+
+    def _switch_to_fallback(self, now: float, start: bool) -> list[Output]:
         self.attempt = 1
         self.counters["fallback"] += 1
-        self.round = make_round("optimal", self._context())
-        return self._apply(self.round.start()) if start else []
+        seg = self.round.ctx.segment  # type: ignore[union-attr]
+        self.round = make_round("optimal", self._context(seg))
+        return self._apply(self.round.start(), now) if start else []
 
-    def _restart_upstream(self) -> list[Output]:
+    def _restart_upstream(self, now: float) -> list[Output]:
         c = self._context()
-        return [Send(self.index - 1, Restart(**c.header(self.index - 1), attempt=self.attempt))]
+        return self._send(Send(self.index - 1, Restart(**c.header(self.index - 1), attempt=self.attempt)), now)
 
-    def _apply(self, outputs: list) -> list[Output]:
+    def _apply(self, outputs: list, now: float) -> list[Output]:
         out: list[Output] = []
         for o in outputs:
             if isinstance(o, Send):
-                self.counters[f"sent_{o.message.KIND}"] += 1
-                out.append(o)
+                out += self._send(o, now)
             elif isinstance(o, Decide):
                 out += self._commit(o.plan, False, o.detail)
             elif isinstance(o, Fallback):
                 if self.attempt > 0:
                     continue  # the exact optimum failed too: the deadline flies the contingency
-                if self.index == 0:
-                    out += self._switch_to_fallback(start=True)
-                else:
-                    out += self._switch_to_fallback(start=False)
-                    out += self._restart_upstream()
+                first = self.round.ctx.segment.first  # type: ignore[union-attr]
+                out += self._switch_to_fallback(now, start=first)
+                if not first:
+                    out += self._restart_upstream(now)
         return out
 
     def _commit(self, plan: np.ndarray, contingency: bool, detail: str) -> list[Output]:
@@ -232,10 +461,13 @@ class AgentProtocol:
         self.committed = True
         self.position = plan[0].copy()
         # Contingency for the next stage: the rest of this plan, then straight flight.
-        self.contingency = np.concatenate([plan[1:], self.world.straight(plan[-1])[: 1]], axis=0)
+        self.contingency = self.world.roll(plan, 1)
         if contingency:
             self.counters["contingency"] += 1
-        return [Committed(self.stage, plan, contingency, detail, self.attempt)]
+        if self.st is not None:
+            self.st.outbox.clear()  # what is unacknowledged now cannot change our plan
+        return [Committed(self.stage, plan, contingency, detail, self.attempt,
+                          self._link_view(self.index - 1), self._link_view(self.index + 1))]
 
     def _commit_contingency(self, why: str) -> list[Output]:
         return self._commit(self.contingency, True, f"contingency ({why})")

@@ -1,24 +1,36 @@
-"""One planning round per algorithm, as message-passing along the neighbour chain.
+"""One planning round per algorithm, as message-passing along a segment of the chain.
 
-A round is created by :class:`agent.protocol.AgentProtocol` at the start of a stage and
-fed the stage's radio messages; it answers with :class:`Send` and finally one
-:class:`Decide`. It never touches a socket or a clock.
+A round is created by :class:`agent.protocol.AgentProtocol` once it knows, for the
+stage, which of its two radio links work (see the protocol's link sensing). The agents
+between two broken links form a *segment*; with every link up the segment is the whole
+team and the rounds are exactly the paper's algorithms. A round is fed the stage's
+planning messages and answers with :class:`Send` and finally one :class:`Decide`; it
+never touches a socket or a clock.
 
-Message counts per stage when nothing fails (``N`` agents):
+Segments (faults). Across a link that is down for the stage:
+
+* the vehicle on the right (the segment's *head*) flies its contingency: its candidate
+  set is that one path;
+* the vehicle on the left (the segment's *tail*) plans constrained to the right
+  vehicle's last known contingency (Algorithm 4.3 against a fixed path). If it knows no
+  contingency of that neighbour it flies its own.
+
+So every pair across a broken link is (plan feasible with contingency) or (contingency,
+contingency), and contingencies of a once-feasible team are mutually feasible.
+
+Message counts per stage and segment of ``m`` agents when nothing fails:
 
 ``optimal`` (Algorithm 3.3) and ``best-paths`` (Algorithm 6.1)
-    ``N - 1`` :class:`ChainForward` (1 → N) carrying the sender's candidate geometry and
-    ``mu``, then ``N - 1`` :class:`ChainBackward` (N → 1) carrying the choice:
-    ``2 (N - 1)``.
+    ``m - 1`` :class:`ChainForward` (head → tail) carrying the sender's candidate geometry
+    and ``mu``, then ``m - 1`` :class:`ChainBackward` carrying the choice: ``2 (m - 1)``.
 ``best-leader`` (Algorithm 5.1)
-    All ``N`` waves travel batched: a right sweep 1 → N (``N - 1`` messages; agent ``v``
-    extends every wave led from its left and adds its own), a left sweep N → 1 carrying
-    the completed right-hand sums (``N - 1``), and the decision 1 → N (``N - 1``):
-    ``3 (N - 1)``.
+    All waves batched: a right sweep (``m - 1``; agent ``v`` extends every wave led from
+    its left and adds its own), a left sweep carrying the completed right-hand sums
+    (``m - 1``), and the decision (``m - 1``): ``3 (m - 1)``.
 
-If a heuristic finds no feasible plan the team falls back to ``optimal`` (as the
-centralised planner does): the agent that notices starts attempt 1, announced with
-:class:`Restart` hops back to agent 0 where it starts — ``(n) + 2 (N - 1)`` more messages.
+If a heuristic finds no feasible plan the segment falls back to ``optimal`` (as the
+centralised planner does): the agent that notices relays a :class:`Restart` back to the
+segment's first agent, which starts attempt 1.
 """
 
 from __future__ import annotations
@@ -30,13 +42,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from netsim.messages import ChainBackward, ChainForward, LeaderDecision, LeaderSweep, Message
+from planners import CandidateSet
 from planners.best_paths import reduced_step
 from planners.chain_dp import forward_step
 from planners.myopic import best_choice
 
 from .world import AgentWorld
 
-__all__ = ["Send", "Decide", "Fallback", "RoundContext", "ChainRound", "BestPathsRound", "LeaderRound", "make_round"]
+__all__ = ["Send", "Decide", "Fallback", "Segment", "RoundContext", "ChainRound", "BestPathsRound", "LeaderRound",
+           "make_round"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,12 +67,35 @@ class Decide:
 
     plan: np.ndarray
     detail: str
-    fallback: bool = False
 
 
 @dataclass(frozen=True)
 class Fallback:
-    """Output: the heuristic found no feasible plan here; the team must fall back to optimal."""
+    """Output: the heuristic found no feasible plan here; the segment must fall back to optimal."""
+
+
+@dataclass(frozen=True, eq=False)
+class Segment:
+    """This agent's place in its segment for the stage.
+
+    Attributes
+    ----------
+    first, last : bool
+        No reachable neighbour on the left / right this stage.
+    fixed : ndarray (L, D) or None
+        Fly exactly this path (the head of a segment: its contingency).
+    right_path : ndarray (L, D) or None
+        A fixed path of the unreachable right neighbour to stay feasible with.
+    """
+
+    first: bool
+    last: bool
+    fixed: np.ndarray | None = None
+    right_path: np.ndarray | None = None
+
+    @property
+    def extra(self) -> list | None:
+        return None if self.right_path is None else [(self.right_path, "right")]
 
 
 @dataclass
@@ -71,6 +108,7 @@ class RoundContext:
     position: np.ndarray
     world: AgentWorld
     mission: str
+    segment: Segment
     attempt: int = 0
     seq: Iterator[int] = field(default_factory=itertools.count)
 
@@ -81,162 +119,198 @@ class RoundContext:
             "stage": self.stage, "seq": next(self.seq),
         }
 
+    def origin(self) -> np.ndarray:
+        return np.asarray(self.position, dtype=np.float64).reshape(-1)
+
 
 Outputs = list[Send | Decide | Fallback]
 
 
+def _mask_right(ctx: RoundContext, own: CandidateSet, values: np.ndarray) -> np.ndarray:
+    """``values`` with candidates infeasible with the segment's fixed right path set to -inf."""
+    if ctx.segment.right_path is None:
+        return values
+    ok = ctx.world.feasible_with(own, ctx.segment.right_path, "right")
+    return np.where(ok, values, -np.inf)
+
+
 class ChainRound:
-    """Algorithm 3.3 along the chain: forward ``mu``, backward the choice."""
+    """Algorithm 3.3 along the segment: forward ``mu``, backward the choice."""
 
     name = "optimal"
 
     def __init__(self, ctx: RoundContext) -> None:
         self.ctx = ctx
-        self.own = ctx.world.candidates(ctx.stage, ctx.position)
+        seg = ctx.segment
+        w = ctx.world
+        self.own = w.fixed(ctx.stage, ctx.position, seg.fixed) if seg.fixed is not None else w.candidates(ctx.stage, ctx.position)
         self.arg: np.ndarray | None = None
 
     def start(self) -> Outputs:
         c = self.ctx
-        if c.index > 0:
+        if not c.segment.first:
             return []
         mu = self.own.returns.astype(np.float64, copy=True)
-        if c.n_agents == 1:
+        if c.segment.last:
             return self._finish_last(mu, None)
         return [self._forward(mu)]
 
     def _forward(self, mu: np.ndarray) -> Send:
         c = self.ctx
         desc = c.world.describe(c.position, self.own)
-        msg = ChainForward(**c.header(c.index + 1), values=mu, attempt=c.attempt, **desc)
-        return Send(c.index + 1, msg)
+        return Send(c.index + 1, ChainForward(**c.header(c.index + 1), values=mu, attempt=c.attempt, **desc))
 
     def _finish_last(self, mu: np.ndarray, arg: np.ndarray | None) -> Outputs:
         c = self.ctx
+        mu = _mask_right(c, self.own, mu)
         j = int(np.argmax(mu)) if mu.shape[0] else -1
         if j < 0 or mu[j] == -np.inf:
-            return []  # nothing feasible: the deadline will fly the contingency
-        out: Outputs = [Decide(c.world.plan_of(c.position, self.own, j), f"{self.name}: choice {j}")]
+            return []  # nothing feasible: the deadline flies the contingency
+        out: Outputs = [Decide(c.world.plan_of(self.own, j), f"{self.name}: candidate {j}")]
         if arg is not None:
-            out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(arg[j]), attempt=c.attempt)))
+            out.append(self._backward_to_left(int(arg[j])))
         return out
+
+    def _backward_to_left(self, choice: int) -> Send:
+        c = self.ctx
+        return Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=choice, attempt=c.attempt))
 
     def receive(self, msg: Message) -> Outputs:
         c = self.ctx
-        if isinstance(msg, ChainForward) and msg.sender == c.index - 1:
+        if isinstance(msg, ChainForward) and msg.sender == c.index - 1 and not c.segment.first:
+            if msg.origin is None:
+                return []
             link = c.world.link_from(msg.origin, msg.samples, c.position, self.own)
+            if link.n_pred != msg.values.shape[0]:
+                raise ValueError("chain_forward: values do not match the described candidates")
             mu, arg = forward_step(msg.values, self.own.returns, link)
             self.arg = arg
-            if c.index == c.n_agents - 1:
+            if c.segment.last:
                 return self._finish_last(mu, arg)
             return [self._forward(mu)]
-        if isinstance(msg, ChainBackward) and msg.sender == c.index + 1:
-            return self._backward(msg.choice, self.arg)
+        if isinstance(msg, ChainBackward) and msg.sender == c.index + 1 and not c.segment.last:
+            choice = msg.choice
+            if not 0 <= choice < self.own.size:
+                raise ValueError(f"chain_backward: choice {choice} outside 0..{self.own.size - 1}")
+            out: Outputs = [Decide(c.world.plan_of(self.own, choice), f"{self.name}: candidate {choice}")]
+            if not c.segment.first and self.arg is not None:
+                out.append(self._backward_to_left(int(self.arg[choice])))
+            return out
         return []
-
-    def _backward(self, choice: int, arg: np.ndarray | None) -> Outputs:
-        c = self.ctx
-        if not 0 <= choice < self.own.size:
-            return []
-        out: Outputs = [Decide(c.world.plan_of(c.position, self.own, choice), f"{self.name}: choice {choice}")]
-        if c.index > 0 and arg is not None:
-            out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(arg[choice]), attempt=c.attempt)))
-        return out
 
 
 class BestPathsRound:
-    """Algorithm 6.1 along the chain: forward the reduced set and ``mu``, backward the choice."""
+    """Algorithm 6.1 along the segment: forward the reduced set and ``mu``, backward the choice."""
 
     name = "best-paths"
 
     def __init__(self, ctx: RoundContext) -> None:
         self.ctx = ctx
-        self.kept: np.ndarray | None = None  # (E, L, D) positions of this agent's kept paths
+        self.kept: np.ndarray | None = None  # (E, L, D) this agent's kept paths
         self.arg: np.ndarray | None = None
+
+    def _fixed_set(self) -> tuple[np.ndarray, float]:
+        c = self.ctx
+        path = np.asarray(c.segment.fixed, dtype=np.float64)
+        return path[None], c.world.path_value(c.stage, c.position, path)
 
     def start(self) -> Outputs:
         c = self.ctx
-        if c.index > 0:
+        if not c.segment.first:
             return []
-        best = c.world.myopic(c.stage, c.position)
-        keep = np.flatnonzero(best.values[0] > -np.inf)
-        self.kept = best.paths[0, keep]
-        return self._next(best.values[0, keep])
+        if c.segment.fixed is not None:
+            self.kept, value = self._fixed_set()
+            mu = np.array([value])
+        else:
+            best = c.world.myopic(c.stage, c.position, extra=c.segment.extra)
+            keep = np.flatnonzero(best.values[0] > -np.inf)
+            self.kept = best.paths[0, keep][..., None].astype(np.float64)
+            mu = best.values[0, keep]
+        return self._next(mu)
 
     def _next(self, mu: np.ndarray) -> Outputs:
         c = self.ctx
         if mu.shape[0] == 0:
             return [Fallback()]
-        if c.index == c.n_agents - 1:
+        assert self.kept is not None
+        if c.segment.last:
             j = int(np.argmax(mu))
-            out: Outputs = [Decide(self._plan(j), f"{self.name}: endpoint {j}")]
+            out: Outputs = [Decide(self.kept[j], f"{self.name}: kept path {j}")]
             if self.arg is not None:
-                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]), attempt=c.attempt)))
+                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]),
+                                                           attempt=c.attempt)))
             return out
-        assert self.kept is not None
-        samples = np.asarray(self.kept)
-        msg = ChainForward(
-            **c.header(c.index + 1), origin=np.asarray(c.position, dtype=np.float64).reshape(-1),
-            samples=samples, values=mu, attempt=c.attempt,
-        )
+        samples = np.rint(self.kept[..., 0]).astype(np.int64)
+        msg = ChainForward(**c.header(c.index + 1), origin=c.origin(), samples=samples, values=mu, attempt=c.attempt)
         return [Send(c.index + 1, msg)]
-
-    def _plan(self, j: int) -> np.ndarray:
-        assert self.kept is not None
-        p = np.asarray(self.kept[j], dtype=np.float64)
-        return p[:, None] if p.ndim == 1 else p
 
     def receive(self, msg: Message) -> Outputs:
         c = self.ctx
-        if isinstance(msg, ChainForward) and msg.sender == c.index - 1 and msg.samples is not None:
-            if msg.origin is None:
+        if isinstance(msg, ChainForward) and msg.sender == c.index - 1 and not c.segment.first:
+            if msg.origin is None or msg.samples is None:
                 return []
-            best = c.world.constrained(c.stage, c.position, msg.origin, msg.samples, "left")
-            cols, mu, arg = reduced_step(msg.values, best.values)
-            self.kept = best.paths[arg, cols]
+            if c.segment.fixed is not None:
+                path, value = self._fixed_set()
+                own = c.world.fixed(c.stage, c.position, path[0])
+                link = c.world.link_from(msg.origin, msg.samples, c.position, own)
+                ok = np.zeros(msg.values.shape[0], dtype=bool)
+                ok[link.predecessors(0)] = True
+                constrained = np.where(ok, value, -np.inf)[:, None]
+                cols, mu, arg = reduced_step(msg.values, constrained)
+                self.kept = path[cols]
+            else:
+                best = c.world.constrained(c.stage, c.position, msg.origin, msg.samples, "left", extra=c.segment.extra)
+                if best.values.shape[0] != msg.values.shape[0]:
+                    raise ValueError("chain_forward: values do not match the kept paths")
+                cols, mu, arg = reduced_step(msg.values, best.values)
+                self.kept = best.paths[arg, cols][..., None].astype(np.float64)
             self.arg = arg
             return self._next(mu)
-        if isinstance(msg, ChainBackward) and msg.sender == c.index + 1 and self.kept is not None:
+        if isinstance(msg, ChainBackward) and msg.sender == c.index + 1 and self.kept is not None and not c.segment.last:
             j = msg.choice
             if not 0 <= j < len(self.kept):
-                return []
-            out: Outputs = [Decide(self._plan(j), f"{self.name}: endpoint {j}")]
-            if c.index > 0 and self.arg is not None:
-                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]), attempt=c.attempt)))
+                raise ValueError(f"chain_backward: choice {j} outside the kept set")
+            out: Outputs = [Decide(self.kept[j], f"{self.name}: kept path {j}")]
+            if not c.segment.first and self.arg is not None:
+                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]),
+                                                           attempt=c.attempt)))
             return out
         return []
 
 
 class LeaderRound:
-    """Algorithm 5.1 with all ``N`` waves batched into three sweeps (see module docs)."""
+    """Algorithm 5.1 with all the segment's waves batched into three sweeps (see module docs)."""
 
     name = "best-leader"
 
     def __init__(self, ctx: RoundContext) -> None:
         self.ctx = ctx
-        n = ctx.n_agents
-        self.paths: dict[int, np.ndarray] = {}  # wave leader -> this agent's path in it (L, D)
+        self.n = ctx.n_agents
+        self.paths: dict[int, np.ndarray] = {}  # wave leader -> this agent's path in it (L,) lateral
         self.rets: dict[int, float] = {}
-        own = ctx.world.myopic(ctx.stage, ctx.position)
-        col = int(best_choice(own)[0])
-        self.own_alive = col >= 0
-        if self.own_alive:
-            self.paths[ctx.index] = own.paths[0, col]
-            self.rets[ctx.index] = float(own.values[0, col])
-        self.right_sums: np.ndarray | None = None
-        self.n = n
-
-    def _origin(self) -> np.ndarray:
-        return np.asarray(self.ctx.position, dtype=np.float64).reshape(-1)
+        seg = ctx.segment
+        if seg.fixed is not None:
+            fixed = np.asarray(seg.fixed, dtype=np.float64)
+            self.own_alive = True
+            self.paths[ctx.index] = np.rint(fixed[:, 0]).astype(np.int64)
+            self.rets[ctx.index] = ctx.world.path_value(ctx.stage, ctx.position, fixed)
+        else:
+            own = ctx.world.myopic(ctx.stage, ctx.position, extra=seg.extra)
+            col = int(best_choice(own)[0])
+            self.own_alive = col >= 0
+            if self.own_alive:
+                self.paths[ctx.index] = own.paths[0, col]
+                self.rets[ctx.index] = float(own.values[0, col])
 
     def _sweep(self, direction: int, leaders: list[int], sums: list[float], right: np.ndarray | None) -> Send:
         c = self.ctx
         dst = c.index + direction
         if leaders:
-            paths = np.stack([np.asarray(self.paths[m]) for m in leaders])
+            paths = np.stack([np.asarray(self.paths[m]) for m in leaders]).astype(np.int64)
         else:
             paths = np.zeros((0, c.world.lookahead), dtype=np.int64)
         msg = LeaderSweep(
-            **c.header(dst), direction=direction, origin=self._origin(),
+            **c.header(dst), direction=direction, origin=c.origin(),
             leaders=np.asarray(leaders, dtype=np.int64), paths=paths,
             sums=np.asarray(sums, dtype=np.float64), right_sums=right, attempt=c.attempt,
         )
@@ -244,71 +318,87 @@ class LeaderRound:
 
     def start(self) -> Outputs:
         c = self.ctx
-        if c.index != 0:
+        if not c.segment.first:
             return []
-        leaders = [0] if self.own_alive else []
-        sums = [0.0 + self.rets[0]] if self.own_alive else []
-        if self.n == 1:
-            right = np.full(1, -np.inf)
+        leaders = [c.index] if self.own_alive else []
+        sums = [0.0 + self.rets[c.index]] if self.own_alive else []
+        if c.segment.last:
+            right = np.full(self.n, -np.inf)
             if self.own_alive:
-                right[0] = sums[0]
-            return self._decide_at_zero([], [], right)
+                right[c.index] = sums[0]
+            return self._decide_at_first([], [], right)
         return [self._sweep(+1, leaders, sums, None)]
 
     def _extend(self, msg: LeaderSweep, side: str) -> tuple[list[int], list[float]]:
         """Extend the message's waves by this agent's constrained best paths."""
         c = self.ctx
         leaders, sums = [], []
-        if msg.leaders.shape[0]:
-            best = c.world.constrained(c.stage, c.position, msg.origin, msg.paths, side)  # type: ignore[arg-type]
-            cols = best_choice(best)
+        if not msg.leaders.shape[0]:
+            return leaders, sums
+        if c.segment.fixed is not None:
+            fixed = np.asarray(c.segment.fixed, dtype=np.float64)
+            own = c.world.fixed(c.stage, c.position, fixed)
             for b, m in enumerate(msg.leaders.tolist()):
-                col = int(cols[b])
-                if col < 0:
-                    continue  # the wave dies here
-                self.paths[m] = best.paths[b, col]
-                self.rets[m] = float(best.values[b, col])
+                nb = np.asarray(msg.paths[b], dtype=np.float64).reshape(-1, 1)
+                ok = bool(c.world.feasible_with(own, nb, side)[0])  # type: ignore[arg-type]
+                if not ok:
+                    continue
+                self.paths[m] = np.rint(fixed[:, 0]).astype(np.int64)
+                self.rets[m] = float(own.returns[0])
                 leaders.append(m)
                 sums.append(float(msg.sums[b]) + self.rets[m])
+            return leaders, sums
+        best = c.world.constrained(c.stage, c.position, msg.origin, msg.paths, side, extra=c.segment.extra)  # type: ignore[arg-type]
+        if best.values.shape[0] != msg.leaders.shape[0]:
+            raise ValueError("leader_sweep: paths do not match leaders")
+        cols = best_choice(best)
+        for b, m in enumerate(msg.leaders.tolist()):
+            col = int(cols[b])
+            if col < 0:
+                continue  # the wave dies here
+            self.paths[m] = best.paths[b, col]
+            self.rets[m] = float(best.values[b, col])
+            leaders.append(m)
+            sums.append(float(msg.sums[b]) + self.rets[m])
         return leaders, sums
 
     def receive(self, msg: Message) -> Outputs:
         c = self.ctx
-        if isinstance(msg, LeaderSweep) and msg.direction == +1 and msg.sender == c.index - 1:
+        seg = c.segment
+        if isinstance(msg, LeaderSweep) and msg.direction == +1 and msg.sender == c.index - 1 and not seg.first:
             leaders, sums = self._extend(msg, "left")
             if self.own_alive:
                 leaders.append(c.index)
                 sums.append(0.0 + self.rets[c.index])
-            if c.index < self.n - 1:
+            if not seg.last:
                 return [self._sweep(+1, leaders, sums, None)]
-            # Last agent: the right-hand sums are complete; start the left sweep.
+            # Last of the segment: the right-hand sums are complete; start the left sweep.
             right = np.full(self.n, -np.inf)
             right[leaders] = sums
-            self.right_sums = right
             mine = [c.index] if right[c.index] > -np.inf else []
             return [self._sweep(-1, mine, [0.0] * len(mine), right)]
-        if isinstance(msg, LeaderSweep) and msg.direction == -1 and msg.sender == c.index + 1:
+        if isinstance(msg, LeaderSweep) and msg.direction == -1 and msg.sender == c.index + 1 and not seg.last:
             if msg.right_sums is None or msg.right_sums.shape != (self.n,):
-                return []
-            self.right_sums = msg.right_sums
+                raise ValueError("leader_sweep: right_sums must have one entry per agent")
             leaders, sums = self._extend(msg, "right")
-            if c.index == 0:
-                return self._decide_at_zero(leaders, sums, msg.right_sums)
+            if seg.first:
+                return self._decide_at_first(leaders, sums, msg.right_sums)
             if self.own_alive and msg.right_sums[c.index] > -np.inf:
                 leaders.append(c.index)
                 sums.append(0.0)
             return [self._sweep(-1, leaders, sums, msg.right_sums)]
-        if isinstance(msg, LeaderDecision) and msg.sender == c.index - 1:
+        if isinstance(msg, LeaderDecision) and msg.sender == c.index - 1 and not seg.first:
             return self._commit(msg.leader)
         return []
 
-    def _decide_at_zero(self, leaders: list[int], left: list[float], right: np.ndarray) -> Outputs:
+    def _decide_at_first(self, leaders: list[int], left: list[float], right: np.ndarray) -> Outputs:
+        c = self.ctx
         totals = np.full(self.n, -np.inf)
         for m, s in zip(leaders, left):
             if right[m] > -np.inf:
                 totals[m] = s + float(right[m])
-        if self.own_alive and right[0] > -np.inf:
-            totals[0] = 0.0 + float(right[0])
+        if self.own_alive and right[c.index] > -np.inf:
+            totals[c.index] = 0.0 + float(right[c.index])
         m = int(np.argmax(totals))
         if totals[m] == -np.inf:
             return [Fallback()]
@@ -318,9 +408,9 @@ class LeaderRound:
         c = self.ctx
         if leader not in self.paths:
             return []
-        p = np.asarray(self.paths[leader], dtype=np.float64)
-        out: Outputs = [Decide(p[:, None] if p.ndim == 1 else p, f"{self.name}: leader {leader}")]
-        if c.index < self.n - 1:
+        p = np.asarray(self.paths[leader], dtype=np.float64).reshape(-1, 1)
+        out: Outputs = [Decide(p, f"{self.name}: leader {leader}")]
+        if not c.segment.last:
             out.append(Send(c.index + 1, LeaderDecision(**c.header(c.index + 1), leader=leader, attempt=c.attempt)))
         return out
 

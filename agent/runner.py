@@ -6,7 +6,8 @@ Zenoh. Inbound (serial, on the transport's thread):
 
 * ``stage``: :class:`StageStart` begins a stage (``deadline_s`` is the stage's budget in
   seconds from its receipt, so no clock needs to agree across machines);
-  :class:`Shutdown` ends the run.
+  :class:`Rejoin` (to a restarted agent) restores its UAV's state; :class:`Shutdown`
+  ends the run.
 * ``radio``: a neighbour's message, decoded and validated (with the mission key when
   one is set); anything malformed, forged or of the wrong kind is dropped and counted in
   :attr:`AgentRunner.rejected` — it never reaches the protocol and never raises.
@@ -25,7 +26,8 @@ from typing import Callable
 import numpy as np
 
 from netsim.errors import MessageError, TransportError
-from netsim.messages import COORDINATOR, Commit, Hello, Message, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.messages import (COORDINATOR, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode,
+                             encode)
 from netsim.transport import Transport
 
 from .protocol import AgentProtocol, Committed, WakeAt
@@ -34,7 +36,7 @@ from .rounds import Send
 __all__ = ["AgentRunner", "RADIO_KINDS"]
 
 #: Kinds an agent accepts on its radio inbox.
-RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack"})
+RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack", "beacon"})
 
 
 class AgentRunner:
@@ -69,6 +71,8 @@ class AgentRunner:
         self.rejected: Counter[str] = Counter()
         self.done = False
         self.shutdown_reason = ""
+        # A fresh process has not rejoined; set True for one started with the mission.
+        self.rejoined = True
 
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
@@ -98,7 +102,11 @@ class AgentRunner:
         if channel == "stage":
             if isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
-                self._emit(self.protocol.begin_stage(msg.stage, now, now + msg.deadline_s), now)
+                self._emit(self.protocol.begin_stage(msg.stage, now, msg.deadline_s), now)
+            elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
+                if msg.recipient == self.protocol.index and not self.rejoined:
+                    self.rejoined = True
+                    self.protocol.rejoin(msg.stage, msg.position, msg.contingency)
             elif isinstance(msg, Shutdown) and msg.sender == COORDINATOR:
                 self.done = True
                 self.shutdown_reason = msg.reason
@@ -121,6 +129,12 @@ class AgentRunner:
             return
         self.rejected["channel"] += 1
 
+    def peer(self, role: str, ident: int, alive: bool) -> None:
+        """Transport peer handler: a neighbour's liveliness changed."""
+        if role == "agent" and self.transport is not None and not self.done:
+            now = self.transport.now()
+            self._emit(self.protocol.peer(ident, alive, now), now)
+
     def _tick(self) -> None:
         if self.transport is not None and not self.done:
             now = self.transport.now()
@@ -142,17 +156,20 @@ class AgentRunner:
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
             elif isinstance(o, Committed):
+                # Telemetry first: the netsim must know where we will be before the
+                # coordinator (triggered by the commit) starts the next stage.
+                self._publish(
+                    "telemetry",
+                    Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
+                )
                 self._publish(
                     "commit",
                     Commit(
                         mission=p.mission, sender=p.index, recipient=COORDINATOR, stage=o.stage,
                         plan=np.asarray(o.plan, dtype=np.float64), contingency=o.contingency,
-                        detail=o.detail[:256],
+                        detail=o.detail[:256], left_link=o.left_link, right_link=o.right_link,
+                        attempt=o.attempt,
                     ),
-                )
-                self._publish(
-                    "telemetry",
-                    Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
                 )
                 if self.on_commit is not None:
                     self.on_commit(o)

@@ -2,9 +2,13 @@
 
 The rounds of :mod:`agent.rounds` are written against :class:`AgentWorld`; the lattice
 world (Example 1) implements it here. Candidate geometry travels in messages — for the
-lattice as the sender's origin over the enumeration every vehicle shares (``U`` and
-``L`` are mission parameters), for explicit sets as samples — so no agent needs another
+full lattice enumeration as the sender's origin (every vehicle shares ``U`` and ``L``,
+mission parameters), otherwise as explicit samples — so no agent needs another
 vehicle's dynamics or returns.
+
+Conventions: a *path* is positions at steps 1..L, shape (L, D); explicit candidate
+samples in messages are paths (the sender's start travels as ``origin``); a
+:class:`~planners.CandidateSet` of this agent has samples at steps 0..L.
 """
 
 from __future__ import annotations
@@ -14,12 +18,15 @@ from typing import Literal, Protocol
 import numpy as np
 
 from planners import CandidateSet, LatticeSpec, PairSet
+from planners.candidates import pairs_from_samples, separation_ok
 from planners.lattice import lattice_candidates, path_offsets, spacing_pairs
 from planners.myopic import BestPaths, best_constrained_paths, best_myopic_paths
 
 from .sensor import LatticeSensor
 
-__all__ = ["AgentWorld", "LatticeWorld"]
+__all__ = ["AgentWorld", "LatticeWorld", "Side"]
+
+Side = Literal["left", "right"]
 
 
 class AgentWorld(Protocol):
@@ -30,32 +37,43 @@ class AgentWorld(Protocol):
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         """This vehicle's full candidate set for ``stage`` from ``position``."""
 
+    def fixed(self, stage: int, position: np.ndarray, path: np.ndarray) -> CandidateSet:
+        """A one-candidate set: exactly ``path`` (a head of a segment flies its contingency)."""
+
+    def is_full(self, own: CandidateSet) -> bool:
+        """Whether ``own`` is the full enumeration (so the origin alone describes it)."""
+
     def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, np.ndarray | None]:
-        """Message fields (``origin``, ``samples``) that let the successor rebuild ``own``'s geometry."""
+        """Message fields (``origin``, ``samples``) that let the successor rebuild ``own``."""
 
     def link_from(
-        self, origin: np.ndarray | None, samples: np.ndarray | None, position: np.ndarray, own: CandidateSet
+        self, origin: np.ndarray, samples: np.ndarray | None, position: np.ndarray, own: CandidateSet
     ) -> PairSet:
         """Feasible pairs between the predecessor's described set and ``own``."""
 
-    def plan_of(self, position: np.ndarray, own: CandidateSet, choice: int) -> np.ndarray:
-        """Positions at steps 1..L of candidate ``choice``, shape (L, D)."""
+    def plan_of(self, own: CandidateSet, choice: int) -> np.ndarray:
+        """Path (L, D) of candidate ``choice``."""
 
-    def myopic(self, stage: int, position: np.ndarray) -> BestPaths:
-        """Algorithm 4.1."""
+    def feasible_with(self, own: CandidateSet, path: np.ndarray, side: Side) -> np.ndarray:
+        """Which candidates stay in the band with a fixed neighbour ``path`` on ``side``."""
+
+    def path_value(self, stage: int, position: np.ndarray, path: np.ndarray) -> float:
+        """Sensed return of ``path`` (``-inf`` if it leaves the field)."""
+
+    def myopic(self, stage: int, position: np.ndarray, extra: list | None = None) -> BestPaths:
+        """Algorithm 4.1 (with optional fixed-path constraints)."""
 
     def constrained(
-        self,
-        stage: int,
-        position: np.ndarray,
-        neighbour_start: np.ndarray,
-        neighbour_paths: np.ndarray,
-        side: Literal["left", "right"],
+        self, stage: int, position: np.ndarray, neighbour_start: np.ndarray, neighbour_paths: np.ndarray,
+        side: Side, extra: list | None = None,
     ) -> BestPaths:
-        """Algorithm 4.3 for a batch of neighbour paths (B, L)."""
+        """Algorithm 4.3 for a batch of neighbour paths (B, L[, D])."""
 
     def straight(self, position: np.ndarray) -> np.ndarray:
         """Straight flight (u = 0) for L steps from ``position``, shape (L, D)."""
+
+    def roll(self, path: np.ndarray, steps: int) -> np.ndarray:
+        """``path`` advanced ``steps`` stages: its rest, then straight flight."""
 
 
 class LatticeWorld:
@@ -78,43 +96,98 @@ class LatticeWorld:
     def _x(position: np.ndarray) -> int:
         return int(round(float(np.asarray(position).reshape(-1)[0])))
 
+    @staticmethod
+    def _lateral(path: np.ndarray) -> np.ndarray:
+        """Integer lateral positions: a single path (L, 1) or (L,) or a batch (B, L)."""
+        return np.rint(np.asarray(path, dtype=np.float64)).astype(np.int64)
+
+    def _batch(self, paths: np.ndarray) -> np.ndarray:
+        """A batch of lattice paths as (B, L) integers (messages carry (B, L))."""
+        p = self._lateral(paths)
+        if p.ndim == 3:
+            p = p[..., 0]
+        if p.ndim == 1:
+            p = p[None, :]
+        if p.ndim != 2 or p.shape[1] != self.spec.lookahead:
+            raise ValueError(f"paths of shape {np.shape(paths)} are not lattice paths of length L")
+        return p
+
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         x = self._x(position)
         return lattice_candidates(self.spec, self.sensor.window(stage, x), x)
 
+    def fixed(self, stage: int, position: np.ndarray, path: np.ndarray) -> CandidateSet:
+        x = self._x(position)
+        p = self._lateral(path).reshape(-1)
+        samples = np.concatenate([[x], p])[None, :]
+        return CandidateSet(samples, np.array([self.path_value(stage, position, path)]), samples[:, -1].copy())
+
+    def is_full(self, own: CandidateSet) -> bool:
+        return own.size == self.spec.n_paths and own.samples.shape[1] == self.spec.lookahead + 1 and own.size > 1
+
     def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, np.ndarray | None]:
-        return {"origin": np.array([float(self._x(position))]), "samples": None}
+        origin = np.array([float(self._x(position))])
+        if self.is_full(own):
+            return {"origin": origin, "samples": None}
+        return {"origin": origin, "samples": own.samples[:, 1:].astype(np.int64)}
 
     def link_from(
-        self, origin: np.ndarray | None, samples: np.ndarray | None, position: np.ndarray, own: CandidateSet
+        self, origin: np.ndarray, samples: np.ndarray | None, position: np.ndarray, own: CandidateSet
     ) -> PairSet:
-        if origin is None:
-            raise ValueError("lattice forward message without origin")
-        return spacing_pairs(self.spec, self._x(position) - self._x(origin))
+        x0 = self._x(origin)
+        if samples is None and self.is_full(own):
+            return spacing_pairs(self.spec, self._x(position) - x0)
+        if samples is None:
+            pred = x0 + np.concatenate([np.zeros((self.spec.n_paths, 1), dtype=np.int64), path_offsets(self.spec)], axis=1)
+        else:
+            p = self._batch(samples)
+            pred = np.concatenate([np.full((p.shape[0], 1), x0), p], axis=1)
+        pred_set = CandidateSet(pred, np.zeros(pred.shape[0]), pred[:, -1].copy())
+        return pairs_from_samples(pred_set, own, self.spec.min_separation, self.spec.max_separation, "lateral")
 
-    def plan_of(self, position: np.ndarray, own: CandidateSet, choice: int) -> np.ndarray:
-        x = self._x(position)
-        return (x + path_offsets(self.spec)[int(choice)]).astype(np.float64)[:, None]
+    def plan_of(self, own: CandidateSet, choice: int) -> np.ndarray:
+        return own.samples[int(choice), 1:].astype(np.float64)[:, None]
 
-    def myopic(self, stage: int, position: np.ndarray) -> BestPaths:
+    def feasible_with(self, own: CandidateSet, path: np.ndarray, side: Side) -> np.ndarray:
+        nb = self._lateral(path).reshape(1, -1)
+        mine = own.samples[:, 1:]
+        if side == "right":
+            return separation_ok(mine, nb, self.spec.min_separation, self.spec.max_separation, "lateral")
+        return separation_ok(nb, mine, self.spec.min_separation, self.spec.max_separation, "lateral")
+
+    def path_value(self, stage: int, position: np.ndarray, path: np.ndarray) -> float:
         x = self._x(position)
-        return best_myopic_paths(self.spec, self.sensor.window(stage, x), x)
+        window = self.sensor.window(stage, x)
+        total = 0.0
+        for t, xi in enumerate(self._lateral(path).reshape(-1)):
+            total = total + float(window.values_at(t + 1, np.array([xi]))[0])
+        return total
+
+    def _extra(self, extra: list | None) -> list | None:
+        return None if not extra else [(self._lateral(p).reshape(-1), side) for p, side in extra]
+
+    def myopic(self, stage: int, position: np.ndarray, extra: list | None = None) -> BestPaths:
+        x = self._x(position)
+        return best_myopic_paths(self.spec, self.sensor.window(stage, x), x, extra=self._extra(extra))
 
     def constrained(
-        self,
-        stage: int,
-        position: np.ndarray,
-        neighbour_start: np.ndarray,
-        neighbour_paths: np.ndarray,
-        side: Literal["left", "right"],
+        self, stage: int, position: np.ndarray, neighbour_start: np.ndarray, neighbour_paths: np.ndarray,
+        side: Side, extra: list | None = None,
     ) -> BestPaths:
         x = self._x(position)
-        paths = np.rint(np.asarray(neighbour_paths, dtype=np.float64)).astype(np.int64)
-        if paths.ndim == 3:
-            paths = paths[..., 0]
+        paths = self._batch(neighbour_paths)
         return best_constrained_paths(
-            self.spec, self.sensor.window(stage, x), x, self._x(neighbour_start), paths, side
+            self.spec, self.sensor.window(stage, x), x, self._x(neighbour_start), paths, side,
+            extra=self._extra(extra),
         )
 
     def straight(self, position: np.ndarray) -> np.ndarray:
         return np.full((self.spec.lookahead, 1), float(self._x(position)))
+
+    def roll(self, path: np.ndarray, steps: int) -> np.ndarray:
+        p = np.asarray(path, dtype=np.float64).reshape(self.spec.lookahead, -1)
+        if steps <= 0:
+            return p.copy()
+        if steps >= p.shape[0]:
+            return np.repeat(p[-1:], p.shape[0], axis=0)
+        return np.concatenate([p[steps:], np.repeat(p[-1:], steps, axis=0)], axis=0)

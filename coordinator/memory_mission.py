@@ -104,7 +104,7 @@ def run_lattice_memory_mission(
         proto = AgentProtocol(index=i, n_agents=n, algorithm=algorithm, world=world,
                               position=np.array([float(pos[i])]), mission=mission)
         runner = AgentRunner(proto, key=key)
-        runner.bind(net.attach(Node.agent(i), runner.handle))
+        runner.bind(net.attach(Node.agent(i), runner.handle, runner.peer))
         runners.append(runner)
     clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos[:, None].astype(float),
                        lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,

@@ -64,6 +64,8 @@ __all__ = [
     "LeaderSweep",
     "LeaderDecision",
     "Restart",
+    "Beacon",
+    "Rejoin",
     "Ack",
     "Hello",
     "Shutdown",
@@ -504,6 +506,10 @@ class Commit(Message):
     plan: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
     contingency: bool = spec(Bool())
     detail: str = spec(Str(256), "")
+    # The agent's view of its links this stage: -1 no neighbour, 0 down, 1 up.
+    left_link: int = spec(Int(lo=-1, hi=1), -1)
+    right_link: int = spec(Int(lo=-1, hi=1), -1)
+    attempt: int = spec(_ATTEMPT, 0)
 
 
 @register
@@ -578,6 +584,27 @@ class Restart(Message):
 
     KIND: ClassVar[str] = "restart"
     attempt: int = spec(_ATTEMPT, 1)
+
+
+@register
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Beacon(Message):
+    """Agent -> neighbour at the start of each stage: link sensing, and the contingency
+    ``(L, D)`` the sender flies if the stage fails (acknowledged with :class:`Ack`)."""
+
+    KIND: ClassVar[str] = "beacon"
+    contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
+
+
+@register
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Rejoin(Message):
+    """Coordinator -> a restarted agent: where its UAV is at ``stage`` and the contingency
+    ``(L, D)`` its autopilot flies in that stage; the agent plans again from the next."""
+
+    KIND: ClassVar[str] = "rejoin"
+    position: np.ndarray = spec(Array("f", shapes=((None,),), nonempty=True))
+    contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
 
 
 @register

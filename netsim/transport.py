@@ -179,6 +179,8 @@ class NetsimCore:
         self.t0: float | None = None
         self.rejected: dict[str, int] = {}
         self.commands: list[dict[str, Any]] = []
+        # Radio messages accepted for routing, by stage and kind (protocol accounting).
+        self.kinds: dict[int, dict[str, int]] = {}
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -217,6 +219,8 @@ class NetsimCore:
         else:
             self._reject("recipient")
             return []
+        per = self.kinds.setdefault(h.stage, {})
+        per[h.kind] = per.get(h.kind, 0) + len(dsts)
         now = self.mission_time(t)
         out = []
         for dst in dsts:
@@ -286,6 +290,12 @@ class NetsimCore:
         s["mission"] = self.mission
         s["rejected"] = dict(sorted(self.rejected.items()))
         s["commands"] = list(self.commands)
+        totals: dict[str, int] = {}
+        for per in self.kinds.values():
+            for kind, n in per.items():
+                totals[kind] = totals.get(kind, 0) + n
+        s["kinds"] = {"totals": dict(sorted(totals.items())),
+                      "per_stage": {str(k): dict(sorted(v.items())) for k, v in sorted(self.kinds.items())}}
         s["authenticated"] = self.key is not None
         return s
 

@@ -15,6 +15,7 @@ endpoint, which is the smallest canonical path index (see :mod:`planners.lattice
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -91,7 +92,22 @@ def _dp(spec: LatticeSpec, window: FieldWindow, start: int, allowed: np.ndarray 
     return BestPaths(grid, v, paths, index)
 
 
-def best_myopic_paths(spec: LatticeSpec, window: FieldWindow, start: int) -> BestPaths:
+Extra = Sequence[tuple[np.ndarray, Literal["left", "right"]]]
+
+
+def _extra_mask(spec: LatticeSpec, grid: np.ndarray, extra: Extra | None) -> np.ndarray | None:
+    """Allowed cells (L, width) under fixed neighbour paths; None if there are none."""
+    if not extra:
+        return None
+    allowed = np.ones((spec.lookahead, grid.shape[0]), dtype=bool)
+    for path, side in extra:
+        p = np.asarray(path, dtype=np.int64).reshape(-1)[:, None]
+        gap = grid[None, :] - p if side == "left" else p - grid[None, :]
+        allowed &= (gap > spec.min_separation) & (gap < spec.max_separation)
+    return allowed
+
+
+def best_myopic_paths(spec: LatticeSpec, window: FieldWindow, start: int, extra: Extra | None = None) -> BestPaths:
     """Algorithm 4.1: the best path from ``start`` to every endpoint (batch of 1).
 
     Parameters
@@ -112,8 +128,14 @@ def best_myopic_paths(spec: LatticeSpec, window: FieldWindow, start: int) -> Bes
     Under assumption A1 step ``l`` has ``|U| + (|U| - 1)(l - 1)`` reachable states, so
     there are ``O(L^2 |U|)`` states in all (Lemma 4.2); each takes the max over ``|U|``
     predecessors, done as ``|U|`` vectorised shifts of the ``O(L |U|)``-wide grid.
+
+    ``extra`` lists fixed neighbour paths ``(path (L,), side)`` every returned path must
+    also respect (a segment's boundary vehicle against an unreachable neighbour's
+    contingency, Algorithm 4.3 with a fixed path); their current spacing is not checked.
     """
-    return _dp(spec, window, int(start), None, 1)
+    grid, _ = _grid(spec, int(start))
+    mask = _extra_mask(spec, grid, extra)
+    return _dp(spec, window, int(start), None if mask is None else mask[None], 1)
 
 
 def best_constrained_paths(
@@ -123,6 +145,7 @@ def best_constrained_paths(
     neighbour_start: int,
     neighbour_paths: np.ndarray,
     side: Literal["left", "right"],
+    extra: Extra | None = None,
 ) -> BestPaths:
     """Algorithm 4.3: best paths from ``start`` constrained by neighbour paths.
 
@@ -137,6 +160,8 @@ def best_constrained_paths(
     side : {"left", "right"}
         Where the neighbour is: ``"left"`` (vehicle n-1, so ``A_lo < xi - xi_y < A_hi``)
         or ``"right"`` (vehicle n+1, so ``A_lo < xi_y - xi < A_hi``).
+    extra : sequence of (path, side), optional
+        Fixed paths every batch entry must also respect (see :func:`best_myopic_paths`).
 
     Returns
     -------
@@ -159,6 +184,9 @@ def best_constrained_paths(
     g0 = start - neighbour_start if side == "left" else neighbour_start - start
     if not spec.min_separation < g0 < spec.max_separation:
         allowed[:] = False
+    more = _extra_mask(spec, grid, extra)
+    if more is not None:
+        allowed &= more[None]
     return _dp(spec, window, int(start), allowed, nb.shape[0])
 
 

@@ -13,6 +13,7 @@ from coordinator.memory_mission import run_lattice_memory_mission
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
 MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 3}
+PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"}
 
 
 def random_mission(seed: int):
@@ -59,8 +60,14 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
         assert totals["dropped_range"] == totals["dropped_fault"] == 0
         if not fell_back:
             for k in range(stages):
-                assert per_stage[str(k)]["sent"] == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
+                kinds = result.netsim["kinds"]["per_stage"][str(k)]
+                planning = sum(v for kind, v in kinds.items() if kind in PLANNING_KINDS)
+                assert planning == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
+                # Link sensing: one beacon each way per link; every reliable message acked once.
+                assert kinds["beacon"] == 2 * (n - 1)
+                assert kinds["ack"] == planning + kinds["beacon"]
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
+                assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"])
     if algorithm == "optimal":
         assert fallbacks == 0
 
