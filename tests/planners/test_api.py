@@ -267,6 +267,21 @@ def test_bad_field(rows: np.ndarray) -> None:
         FieldWindow(0, rows)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "FieldWindow does not validate x_min: a non-integer x_min (0.5) gives an IndexError and a "
+        "string gives a numpy UFuncTypeError at planning time instead of a ProblemError naming x_min"
+    ),
+)
+@pytest.mark.parametrize("x_min", [0.5, "0"])
+def test_bad_field_x_min(x_min: object) -> None:
+    spec = LatticeSpec((-1, 0, 1), 1, 0, 3)
+    with pytest.raises(ProblemError, match="x_min"):  # at construction or at planning time
+        window = FieldWindow(x_min, np.zeros((1, 5)))  # type: ignore[arg-type]
+        plan_lattice(spec, window, np.array([1, 2]), "optimal")
+
+
 def test_infeasible_everywhere_when_controls_lack_zero(ref) -> None:
     """U = {1, 2} and the last vehicle one cell from the right edge of a 2-step window."""
     spec = LatticeSpec((1, 2), 2, 0, 4)

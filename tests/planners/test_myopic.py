@@ -136,3 +136,31 @@ def test_dp_grid_is_the_reachable_window(ref) -> None:
         x, L = case.positions[0], case.spec.lookahead
         lo, hi = x + min(0, L * min(controls)), x + max(0, L * max(controls))
         assert got.endpoints.tolist() == list(range(lo, hi + 1))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "myopic._dp stores the back pointers as int8, so with more than 128 controls the decision "
+        "index wraps: the best path to x + 65 under U = {-70..69} comes back with index -121 and "
+        "positions [49]; best-leader and best-paths then return a wrong plan (worth 0 instead of 5) "
+        "while optimal and brute-force are right. Either reject |U| > 128 in LatticeSpec or widen "
+        "the back pointers."
+    ),
+)
+def test_many_controls_back_pointers() -> None:
+    from planners import FieldWindow, LatticeSpec, ProblemError, plan_lattice
+
+    controls = tuple(range(-70, 70))
+    try:
+        spec = LatticeSpec(controls, 1, 0, 3)
+    except ProblemError:
+        return  # rejecting such a control set is a fix too
+    rows = np.zeros((1, 200))
+    rows[0, 165] = 5.0  # from x = 100 the best move is +65, control index 135
+    window = FieldWindow(0, rows)
+    best = best_myopic_paths(spec, window, 100)
+    col = int(best_choice(best)[0])
+    assert best.index[0, col] == 135 and best.paths[0, col].tolist() == [165]
+    for alg in ("best-leader", "best-paths"):
+        assert plan_lattice(spec, window, np.array([100]), alg).team_return == 5.0
