@@ -27,7 +27,8 @@ def _commit(**kw):
 def test_every_kind_is_registered():
     assert set(m.MESSAGE_KINDS) == {
         "stage_start", "telemetry", "commit", "chain_forward", "chain_backward",
-        "leader_sweep", "leader_decision", "restart", "ack", "hello", "shutdown", "fault_command"}
+        "leader_sweep", "leader_decision", "restart", "beacon", "rejoin", "ack", "hello", "shutdown",
+        "fault_command"}
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
