@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from netsim.errors import NetsimError
+from netsim.messages import load_key
 from netsim.transport import Node
 
 from .errors import CoordinatorError
@@ -153,6 +154,8 @@ def run_mission(
     budget_s: float = 5.0,
     on_stage: Callable[[StageRecord], None] | None = None,
     ready_timeout_s: float = 60.0,
+    key_file: str | None = None,
+    zenoh_config: str | None = None,
 ) -> MissionReport:
     """Fly ``scenario`` decentralised and centralised; compare.
 
@@ -178,6 +181,13 @@ def run_mission(
         Each stage's deadline.
     on_stage : callable, optional
         Progress callback.
+    ready_timeout_s : float
+        How long children may take to come up.
+    key_file : str, optional
+        With ``spawn=False``: the mission HMAC key file (else ``$COOPSEARCH_KEY_FILE`` /
+        ``$COOPSEARCH_KEY``); a spawned mission makes a fresh key.
+    zenoh_config : str, optional
+        Zenoh JSON5 config for the coordinator's client session (user/password, TLS).
 
     Raises
     ------
@@ -204,6 +214,7 @@ def run_mission(
         traj, records, netsim, processes, startup = _run_zenoh(
             scenario, algorithm, n_stages, connect=connect, spawn=spawn, mission=mission, period_s=period_s,
             budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s,
+            key_file=key_file, zenoh_config=zenoh_config,
         )
         name = processes["mission"]
         agents = []
@@ -228,6 +239,8 @@ def _run_zenoh(
     budget_s: float,
     on_stage: Callable[[StageRecord], None] | None,
     ready_timeout_s: float,
+    key_file: str | None = None,
+    zenoh_config: str | None = None,
 ) -> tuple[np.ndarray, list[StageRecord], dict, dict, float]:
     from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
@@ -239,8 +252,18 @@ def _run_zenoh(
     if not spawn and connect is None:
         raise CoordinatorError("--no-spawn needs --connect ENDPOINT")
     name = mission or (f"m{secrets.token_hex(4)}" if spawn else "coopsearch")
+    if spawn:
+        # A fresh HMAC key per mission, handed to the children in their environment
+        # (never on a command line, where ps would show it).
+        key: bytes | None = secrets.token_bytes(32)
+    else:
+        try:
+            key = load_key(key_file)
+        except NetsimError as exc:
+            raise CoordinatorError(f"mission key: {exc}") from exc
+    env = {"COOPSEARCH_KEY": key.hex()} if (spawn and key is not None) else {}
     t0 = time.monotonic()
-    with Processes() as procs:
+    with Processes(env=env) as procs:
         netsim_pid: int | None = None
         if spawn:
             endpoint = connect or f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -259,10 +282,11 @@ def _run_zenoh(
         clock = StageClock(
             mission=name, n_agents=n, stages=n_stages, initial=np.asarray(team.positions, dtype=float)[:, None],
             lookahead=spec.lookahead, budget_s=budget_s, grace_s=max(0.5, budget_s * 0.5), period_s=period_s,
-            on_stage=on_stage, algorithm=algorithm,
+            on_stage=on_stage, algorithm=algorithm, key=key,
         )
         try:
-            tr = ZenohTransport(name, Node.coordinator(), endpoint, clock.handle, connect_timeout=ready_timeout_s)
+            tr = ZenohTransport(name, Node.coordinator(), endpoint, clock.handle, connect_timeout=ready_timeout_s,
+                                config_file=zenoh_config)
         except NetsimError as exc:
             raise LaunchError(f"cannot reach the netsim at {endpoint}: {exc}") from exc
         with tr:

@@ -28,6 +28,8 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", metavar="ENDPOINT", help="router endpoint (with --no-spawn: of a netsim started by hand)")
     p.add_argument("--no-spawn", action="store_true", help="do not start the netsim and agents; connect to running ones")
     p.add_argument("--mission", metavar="NAME", help="mission name (default: random when spawning, 'coopsearch' otherwise)")
+    p.add_argument("--key-file", metavar="PATH", help="with --no-spawn: the mission HMAC key file (mode 0600)")
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     add_json_argument(p)
 
 
@@ -51,7 +53,7 @@ def _run_mission(args: argparse.Namespace) -> int:
             scenario, args.algorithm, stages=args.stages,
             transport="memory" if args.in_memory else "zenoh",
             connect=args.connect, spawn=not args.no_spawn, mission=args.mission,
-            period_s=args.period, budget_s=args.deadline,
+            period_s=args.period, budget_s=args.deadline, key_file=args.key_file, zenoh_config=args.zenoh_config,
             on_stage=(lambda rec: bar.advance()) if bar is not None else None,
         )
     finally:
