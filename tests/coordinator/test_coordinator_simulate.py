@@ -114,3 +114,14 @@ def test_no_feasible_plan_names_the_stage(tmp_path: Path) -> None:
     with pytest.raises(InfeasibleError) as info:
         simulate(load_scenario(p), "optimal")
     assert info.value.stage == 1 and str(info.value).startswith("stage 1: ")
+
+
+def test_fallback_is_recorded_and_the_mission_stays_feasible(tmp_path: Path) -> None:
+    # With U = {-2, 2} near the field's edge, best leader's wave dead-ends (the leader's
+    # myopic path leaves no feasible path to its follower); the exact optimum takes over.
+    rows = np.zeros((7, 6))
+    p = lattice_scenario(tmp_path, rows, positions=[1, 3], lo=1, hi=4, controls=(-2, 2), lookahead=3, stages=4)
+    result = simulate(load_scenario(p), "best-leader")
+    assert result.fallbacks[0] == "optimal" and result.n_fallbacks >= 1
+    assert result.to_json()["fallbacks"] == list(result.fallbacks)
+    _check_result(result, rows, [1, 3], (-2, 2), 1, 4)
