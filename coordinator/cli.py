@@ -35,7 +35,19 @@ from .progress import Progress
 from .scenario import Scenario, load_builtin_scenario, load_scenario
 from .simulate import SimulationResult, simulate
 
-__all__ = ["Command", "COMMAND_MODULES", "commands", "register", "build_parser", "main", "DEMO_ALGORITHMS", "DEMO_SCENARIO"]
+__all__ = [
+    "Command",
+    "COMMAND_MODULES",
+    "commands",
+    "register",
+    "build_parser",
+    "main",
+    "positive_int",
+    "add_algorithm_argument",
+    "add_json_argument",
+    "DEMO_ALGORITHMS",
+    "DEMO_SCENARIO",
+]
 
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
 COMMAND_MODULES: tuple[str, ...] = ("coordinator.mission_cli",)
