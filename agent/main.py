@@ -40,6 +40,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes (dies with its parent)")
+    p.add_argument("--rejoin", action="store_true",
+                   help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     proto = AgentProtocol(
         index=args.index, n_agents=n, algorithm="optimal", world=world,
         position=np.array([float(scenario.team.positions[args.index])]), mission=args.mission,
+        synced=not args.rejoin,
     )
     runner = AgentRunner(proto, key=key)
     seen_coordinator = threading.Event()

@@ -42,7 +42,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from netsim.messages import Ack, Beacon, Message, Restart
+import dataclasses
+
+from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Message, Restart
 
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
@@ -55,7 +57,8 @@ MAX_BUFFERED = 256
 LINK_NONE, LINK_DOWN, LINK_UP = -1, 0, 1
 
 #: Message kinds that are acknowledged and retransmitted.
-RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"})
+RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart",
+                      "contingency_update"})
 
 
 @dataclass(frozen=True)
@@ -163,6 +166,9 @@ class AgentProtocol:
     mission : str
         Mission name, stamped on every message.
     timing : Timing, optional
+    synced : bool
+        False for a restarted process: it knows nothing of its UAV's state, so it plans
+        nothing (and sends no beacons) until the coordinator's :meth:`rejoin`.
     """
 
     def __init__(
@@ -175,6 +181,7 @@ class AgentProtocol:
         position: np.ndarray,
         mission: str,
         timing: Timing | None = None,
+        synced: bool = True,
     ) -> None:
         if not 0 <= index < n_agents:
             raise ValueError(f"agent index {index} outside 0..{n_agents - 1}")
@@ -197,12 +204,17 @@ class AgentProtocol:
         self._future: list[Message] = []
         self._alive = {p: True for p in (index - 1, index + 1) if 0 <= p < n_agents}
         self._known: dict[int, _Known] = {}
+        self._told_left = True
+        self.synced = synced
 
     # -- events --------------------------------------------------------------------------
 
     def begin_stage(self, stage: int, now: float, budget_s: float) -> list[Output]:
         """Start planning ``stage`` at ``now`` with ``budget_s`` seconds to commit."""
         out: list[Output] = []
+        if not self.synced:
+            self.counters["unsynced_stage_start"] += 1
+            return out
         if stage <= self.stage:
             self.counters["stale_stage_start"] += 1
             return out
@@ -210,6 +222,7 @@ class AgentProtocol:
             out += self._commit_contingency("superseded by the next stage")
         deadline = now + budget_s
         self.stage, self.committed, self.attempt, self.round = stage, False, 0, None
+        self._told_left = False
         self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
                                    max(1e-6, self.timing.retransmit_fraction * budget_s))
         self._seen = {k for k in self._seen if k[1] >= stage}
@@ -286,12 +299,12 @@ class AgentProtocol:
     def tick(self, now: float) -> list[Output]:
         """Timers: retransmissions, the probe time and the deadline."""
         st = self.st
-        if st is None or self.committed:
+        if st is None or now >= st.deadline and self.committed:
             return []
         if now >= st.deadline:
             return self._commit_contingency("deadline")
         out: list[Output] = []
-        if now >= st.probe_at:
+        if now >= st.probe_at and not self.committed:
             for link in st.links.values():
                 if link.status is None:
                     link.status = LINK_DOWN
@@ -305,17 +318,25 @@ class AgentProtocol:
                 p.next_at = now + st.retransmit_s
                 self.counters["retransmit"] += 1
             nxt = p.next_at if nxt is None else min(nxt, p.next_at)
-        if nxt is not None and not self.committed:
-            out.append(WakeAt(min(nxt, st.deadline)))
+        if nxt is not None and nxt < st.deadline:
+            out.append(WakeAt(nxt))
         return out
 
-    def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> None:
-        """After a restart: the UAV is at ``position`` at ``stage`` and flies ``contingency`` in it."""
-        plan = np.asarray(contingency, dtype=np.float64)
-        self.stage, self.committed, self.st, self.round = stage, True, None, None
-        self.position = plan[0].copy()
-        self.contingency = self.world.roll(plan, 1)
-        self._future = [m for m in self._future if m.stage > stage]
+    def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> bool:
+        """After a restart: at the start of ``stage`` the UAV is at ``position`` and its
+        autopilot's contingency is ``contingency``; plan again from that stage.
+
+        Returns False (and changes nothing) for a stage this agent has already begun.
+        """
+        if stage <= self.stage:
+            return False
+        self.stage, self.committed, self.st, self.round = stage - 1, True, None, None
+        self.position = np.asarray(position, dtype=np.float64).reshape(-1).copy()
+        self.contingency = np.asarray(contingency, dtype=np.float64).copy()
+        self._future = [m for m in self._future if m.stage >= stage]
+        self.synced = True
+        self.counters["rejoined"] += 1
+        return True
 
     # -- internals -----------------------------------------------------------------------
 
@@ -344,6 +365,11 @@ class AgentProtocol:
             link.acked = True
             self._resolve(link)
 
+    def _learn(self, peer: int, stage: int, path: np.ndarray) -> None:
+        known = self._known.get(peer)
+        if known is None or stage >= known.stage:
+            self._known[peer] = _Known(stage, np.asarray(path, dtype=np.float64))
+
     def _resolve(self, link: _Link) -> None:
         if link.status is None and link.heard and link.acked and link.alive:
             link.status = LINK_UP
@@ -351,8 +377,12 @@ class AgentProtocol:
     def _dispatch(self, msg: Message, now: float) -> list[Output]:
         st = self.st
         assert st is not None
+        if isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.contingency is not None:
+            self._learn(msg.sender, msg.stage + 1, msg.contingency)
+            if isinstance(msg, ContingencyUpdate):
+                return []
         if isinstance(msg, Beacon):
-            self._known[msg.sender] = _Known(msg.stage, msg.contingency)
+            self._learn(msg.sender, msg.stage, msg.contingency)
             link = st.links.get(msg.sender)
             if link is not None:
                 link.heard = True
@@ -442,6 +472,10 @@ class AgentProtocol:
         out: list[Output] = []
         for o in outputs:
             if isinstance(o, Send):
+                if isinstance(o.message, ChainBackward) and self.committed:
+                    # The left neighbour learns what we fly next (for a link that goes down).
+                    o = Send(o.recipient, dataclasses.replace(o.message, contingency=self.contingency))
+                    self._told_left = True
                 out += self._send(o, now)
             elif isinstance(o, Decide):
                 out += self._commit(o.plan, False, o.detail)
@@ -452,7 +486,20 @@ class AgentProtocol:
                 out += self._switch_to_fallback(now, start=first)
                 if not first:
                     out += self._restart_upstream(now)
+        if self.committed and not self._told_left:
+            out += self._tell_left(now)
         return out
+
+    def _tell_left(self, now: float) -> list[Output]:
+        """After committing: send the next stage's contingency to the left neighbour."""
+        self._told_left = True
+        st = self.st
+        left = None if st is None else st.links.get(self.index - 1)
+        if left is None or left.status != LINK_UP:
+            return []
+        c = self._context()
+        msg = ContingencyUpdate(**c.header(self.index - 1), contingency=self.contingency)
+        return self._send(Send(self.index - 1, msg), now)
 
     def _commit(self, plan: np.ndarray, contingency: bool, detail: str) -> list[Output]:
         if self.committed:
@@ -464,10 +511,11 @@ class AgentProtocol:
         self.contingency = self.world.roll(plan, 1)
         if contingency:
             self.counters["contingency"] += 1
-        if self.st is not None:
-            self.st.outbox.clear()  # what is unacknowledged now cannot change our plan
         return [Committed(self.stage, plan, contingency, detail, self.attempt,
                           self._link_view(self.index - 1), self._link_view(self.index + 1))]
 
     def _commit_contingency(self, why: str) -> list[Output]:
-        return self._commit(self.contingency, True, f"contingency ({why})")
+        out = self._commit(self.contingency, True, f"contingency ({why})")
+        if out and not self._told_left and self.st is not None:
+            out += self._tell_left(self.st.deadline if self.st.deadline != float("inf") else 0.0)
+        return out

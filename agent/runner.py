@@ -36,7 +36,8 @@ from .rounds import Send
 __all__ = ["AgentRunner", "RADIO_KINDS"]
 
 #: Kinds an agent accepts on its radio inbox.
-RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack", "beacon"})
+RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack", "beacon",
+                         "contingency_update"})
 
 
 class AgentRunner:
@@ -71,8 +72,6 @@ class AgentRunner:
         self.rejected: Counter[str] = Counter()
         self.done = False
         self.shutdown_reason = ""
-        # A fresh process has not rejoined; set True for one started with the mission.
-        self.rejoined = True
 
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
@@ -104,9 +103,11 @@ class AgentRunner:
                 self.protocol.algorithm = msg.algorithm
                 self._emit(self.protocol.begin_stage(msg.stage, now, msg.deadline_s), now)
             elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
-                if msg.recipient == self.protocol.index and not self.rejoined:
-                    self.rejoined = True
-                    self.protocol.rejoin(msg.stage, msg.position, msg.contingency)
+                p = self.protocol
+                if msg.recipient == p.index and p.rejoin(msg.stage, msg.position, msg.contingency):
+                    # Tell the netsim where this UAV is, for the radio range of this stage.
+                    self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=msg.stage,
+                                                         position=p.position))
             elif isinstance(msg, Shutdown) and msg.sender == COORDINATOR:
                 self.done = True
                 self.shutdown_reason = msg.reason

@@ -7,6 +7,7 @@ for thousands of stages in tests.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from typing import Callable
 
@@ -21,6 +22,7 @@ from netsim.memory import MemoryNetwork
 from netsim.transport import Node
 from planners import LatticeSpec
 
+from .crashes import CrashPlan
 from .stage_clock import StageClock, StageRecord
 
 __all__ = ["MemoryMissionResult", "run_lattice_memory_mission"]
@@ -98,17 +100,41 @@ def run_lattice_memory_mission(
     n = pos.shape[0]
     net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric="lateral", faults=faults,
                         seed=seed, latency=latency_s, key=key)
-    runners = []
-    for i in range(n):
+    runners: list[AgentRunner] = []
+    retired: list[AgentRunner] = []  # runners of crashed processes, for the counters
+
+    def start_agent(i: int, synced: bool = True) -> AgentRunner:
+        # A restarted process knows only the mission and its start, as a real one would.
         world = LatticeWorld(spec, LatticeSensor(field, x_min, spec))
         proto = AgentProtocol(index=i, n_agents=n, algorithm=algorithm, world=world,
-                              position=np.array([float(pos[i])]), mission=mission)
+                              position=np.array([float(pos[i])]), mission=mission, synced=synced)
         runner = AgentRunner(proto, key=key)
         runner.bind(net.attach(Node.agent(i), runner.handle, runner.peer))
-        runners.append(runner)
+        return runner
+
+    for i in range(n):
+        runners.append(start_agent(i))
+    crashes = CrashPlan(faults)
+    t_start: list[float] = []
+
+    def before_stage(k: int) -> list[str]:
+        if not t_start:
+            t_start.append(net.now())
+        kill, restart = crashes.actions(k, net.now() - t_start[0])
+        events = []
+        for i in kill:
+            net.crash(Node.agent(i))
+            retired.append(runners[i])
+            events.append(f"agent {i} crashed")
+        for i in restart:
+            runners[i] = start_agent(i, synced=False)
+            runners[i].hello()
+            events.append(f"agent {i} restarted")
+        return events
+
     clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos[:, None].astype(float),
                        lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,
-                       on_stage=on_stage, algorithm=algorithm)
+                       on_stage=on_stage, algorithm=algorithm, before_stage=before_stage)
     clock.bind(net.attach(Node.coordinator(), clock.handle))
     for r in runners:
         r.hello()
@@ -116,7 +142,13 @@ def run_lattice_memory_mission(
     clock.start()
     net.run_until_idle()
     traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
-    agents = [
-        {"counters": dict(r.protocol.counters), "rejected": dict(r.rejected)} for r in runners
-    ]
+    agents = []
+    for i, r in enumerate(runners):
+        counters: Counter[str] = Counter(r.protocol.counters)
+        rejected: Counter[str] = Counter(r.rejected)
+        for old in retired:
+            if old.protocol.index == i:
+                counters.update(old.protocol.counters)
+                rejected.update(old.rejected)
+        agents.append({"counters": dict(counters), "rejected": dict(rejected)})
     return MemoryMissionResult(traj, clock.records, net.stats(), agents, net.now())

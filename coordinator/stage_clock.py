@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from netsim.errors import MessageError
-from netsim.messages import COORDINATOR, Commit, Hello, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StageStart, Telemetry, decode, encode
 from netsim.transport import Transport
 
 __all__ = ["StageRecord", "StageClock"]
@@ -44,6 +44,12 @@ class StageRecord:
     missing : list of int
         Agents whose commit never arrived.
     detail : dict of int to str
+    links : dict of int to (int, int)
+        Each committing agent's view of its (left, right) link: -1 none, 0 down, 1 up.
+    attempt : dict of int to int
+        1 where the agent's segment fell back to the exact optimum.
+    events : list of str
+        What the coordinator did before the stage (crashes, restarts, rejoins).
     """
 
     stage: int
@@ -54,6 +60,9 @@ class StageRecord:
     contingency: dict[int, bool] = field(default_factory=dict)
     missing: list[int] = field(default_factory=list)
     detail: dict[int, str] = field(default_factory=dict)
+    links: dict[int, tuple[int, int]] = field(default_factory=dict)
+    attempt: dict[int, int] = field(default_factory=dict)
+    events: list[str] = field(default_factory=list)
 
 
 class StageClock:
@@ -79,6 +88,13 @@ class StageClock:
         Called with each finished :class:`StageRecord` (progress bars).
     algorithm : str
         The protocol every agent runs (sent in each StageStart).
+    before_stage : callable, optional
+        ``before_stage(k)`` runs just before stage ``k`` starts (crash and restart faults)
+        and returns descriptions of what it did, for the report.
+
+    A Hello from an agent once the mission has started (a restarted process) is
+    answered, just before the next stage, by a :class:`Rejoin` with its UAV's position
+    and contingency, so it plans again from that stage.
     """
 
     def __init__(
@@ -95,6 +111,7 @@ class StageClock:
         key: bytes | None = None,
         on_stage: Callable[[StageRecord], None] | None = None,
         algorithm: str = "optimal",
+        before_stage: Callable[[int], list[str]] | None = None,
     ) -> None:
         self.mission = mission
         self.algorithm = algorithm
@@ -118,6 +135,9 @@ class StageClock:
         self.current: StageRecord | None = None
         self._timer = None
         self._dim = dim
+        self.before_stage = before_stage
+        self.started = False
+        self.pending_rejoin: set[int] = set()
 
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
@@ -137,8 +157,16 @@ class StageClock:
 
     def _begin(self, k: int) -> None:
         assert self.transport is not None
+        self.started = True
+        events = self.before_stage(k) if self.before_stage is not None else []
+        for n in sorted(self.pending_rejoin):
+            rejoin = Rejoin(mission=self.mission, sender=COORDINATOR, recipient=n, stage=k,
+                            position=self.trajectory[-1][n], contingency=self.contingency[n])
+            self.transport.publish("stage", encode(rejoin, self.key))
+            events.append(f"agent {n} rejoined")
+        self.pending_rejoin.clear()
         now = self.transport.now()
-        self.current = StageRecord(k, now)
+        self.current = StageRecord(k, now, events=list(events))
         msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,
                          algorithm=self.algorithm)
         self.transport.publish("stage", encode(msg, self.key))
@@ -192,6 +220,8 @@ class StageClock:
             self.rejected["sender"] += 1
             return
         if channel == "hello" and isinstance(msg, Hello):
+            if self.started:
+                self.pending_rejoin.add(msg.sender)
             self.hellos[msg.sender] = msg.pid
         elif channel == "commit" and isinstance(msg, Commit):
             self._on_commit(msg)
@@ -215,6 +245,8 @@ class StageClock:
         rec.plans[msg.sender] = msg.plan
         rec.contingency[msg.sender] = msg.contingency
         rec.detail[msg.sender] = msg.detail
+        rec.links[msg.sender] = (msg.left_link, msg.right_link)
+        rec.attempt[msg.sender] = msg.attempt
         rec.last_commit_at = self.transport.now()
         if len(rec.plans) == self.n:
             self._finish()

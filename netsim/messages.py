@@ -65,6 +65,7 @@ __all__ = [
     "LeaderDecision",
     "Restart",
     "Beacon",
+    "ContingencyUpdate",
     "Rejoin",
     "Ack",
     "Hello",
@@ -593,6 +594,17 @@ class Beacon(Message):
     ``(L, D)`` the sender flies if the stage fails (acknowledged with :class:`Ack`)."""
 
     KIND: ClassVar[str] = "beacon"
+    contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
+
+
+@register
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ContingencyUpdate(Message):
+    """Agent n -> n-1 after committing ``stage``: the contingency ``(L, D)`` it flies from
+    stage + 1 on if that stage fails (the left neighbour plans against it across a link
+    that goes down). Chain rounds carry it in :class:`ChainBackward` instead."""
+
+    KIND: ClassVar[str] = "contingency_update"
     contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
 
 

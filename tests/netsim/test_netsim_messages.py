@@ -27,7 +27,7 @@ def _commit(**kw):
 def test_every_kind_is_registered():
     assert set(m.MESSAGE_KINDS) == {
         "stage_start", "telemetry", "commit", "chain_forward", "chain_backward",
-        "leader_sweep", "leader_decision", "restart", "beacon", "rejoin", "ack", "hello", "shutdown",
+        "leader_sweep", "leader_decision", "restart", "beacon", "contingency_update", "rejoin", "ack", "hello", "shutdown",
         "fault_command"}
 
 
