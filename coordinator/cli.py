@@ -152,7 +152,7 @@ def _configure_plan(p: argparse.ArgumentParser) -> None:
 
 
 def _configure_simulate(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO.toml", help="a lattice scenario (docs/formats.md)")
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="a lattice or plane scenario (docs/formats.md)")
     add_algorithm_argument(p)
     p.add_argument("--stages", type=positive_int, metavar="K", help="override [mission] stages (lattice)")
     p.add_argument(
