@@ -63,11 +63,16 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 kinds = result.netsim["kinds"]["per_stage"][str(k)]
                 planning = sum(v for kind, v in kinds.items() if kind in PLANNING_KINDS)
                 assert planning == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
-                # Link sensing: one beacon each way per link; every reliable message acked once.
+                # Link sensing: one beacon each way per link. After committing, each agent
+                # tells its left neighbour its next contingency: inside ChainBackward for
+                # the chain rounds, in a ContingencyUpdate for best leader.
+                updates = kinds.get("contingency_update", 0)
                 assert kinds["beacon"] == 2 * (n - 1)
-                assert kinds["ack"] == planning + kinds["beacon"]
+                assert updates == (n - 1 if algorithm == "best-leader" else 0)
+                # Every reliable message is acknowledged exactly once.
+                assert kinds["ack"] == planning + kinds["beacon"] + updates
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
-                assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"])
+                assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates)
     if algorithm == "optimal":
         assert fallbacks == 0
 
