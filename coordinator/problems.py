@@ -40,7 +40,7 @@ from planners import (
 from planners.lattice import check_positions
 
 from .errors import InfeasibleError, ScenarioError
-from .scenario import MAX_PATHS, planner_error
+from .scenario import check_lattice_size, planner_error
 from .validate import Table, is_number
 
 __all__ = [
@@ -137,10 +137,7 @@ def _lattice(top: Table) -> LatticeProblem:
     positions = top.integers("positions")
     controls = top.integers("controls", (-2, -1, 0, 1, 2))
     lookahead = top.integer("lookahead", 5, minimum=1)
-    if len(controls) ** lookahead > MAX_PATHS:
-        raise top.error(
-            "lookahead", f"|U|^L = {len(controls)}^{lookahead} paths per vehicle exceeds the limit {MAX_PATHS}"
-        )
+    check_lattice_size(top, controls, lookahead)
     lo, hi = top.number("min_separation"), top.number("max_separation")
     field = top.table("field")
     field.reject_unknown(("x_min", "rows"))

@@ -47,6 +47,8 @@ __all__ = [
     "LATTICE_TABLES",
     "RESERVED_TABLES",
     "MAX_PATHS",
+    "MAX_CONTROLS",
+    "check_lattice_size",
     "Team",
     "LatticeField",
     "Lattice",
@@ -67,6 +69,10 @@ RESERVED_TABLES: tuple[str, ...] = ("plane", "faults", "agent", "netsim")
 _TOP_KEYS: tuple[str, ...] = ("description",)
 #: Largest path set ``|U|**L`` accepted: beyond it one plan needs gigabytes.
 MAX_PATHS: int = 1_000_000
+#: Largest control set accepted. The planners' myopic DP stores back pointers as int8, so
+#: with more than 128 controls best-leader / best-paths silently return wrong plans
+#: (tests/planners/test_myopic.py::test_many_controls_back_pointers); refuse such input.
+MAX_CONTROLS: int = 128
 
 _BUILTIN_PACKAGE = "coordinator.scenarios"
 
@@ -204,6 +210,16 @@ class Scenario:
             self.lattice.controls, self.lattice.lookahead, self.team.min_separation, self.team.max_separation
         )
 
+def check_lattice_size(table: Table, controls: tuple[int, ...], lookahead: int) -> None:
+    """Refuse a control set or path set too large to plan (names ``controls`` / ``lookahead``)."""
+    if len(controls) > MAX_CONTROLS:
+        raise table.error("controls", f"{len(controls)} controls exceed the limit {MAX_CONTROLS}")
+    if len(controls) ** lookahead > MAX_PATHS:
+        raise table.error(
+            "lookahead", f"|U|^L = {len(controls)}^{lookahead} paths per vehicle exceeds the limit {MAX_PATHS}"
+        )
+
+
 def planner_error(exc: ProblemError, source: str, keys: Mapping[str, str]) -> ScenarioError:
     """Translate a :class:`planners.ProblemError` (``"name: why"``) into a ScenarioError.
 
@@ -318,10 +334,7 @@ def _lattice(top: Table, base_dir: Path | None, stages_override: int | None) -> 
     lat.reject_unknown(("controls", "lookahead", "field", "x_min", "random"))
     controls = lat.integers("controls", (-2, -1, 0, 1, 2))
     lookahead = lat.integer("lookahead", 5, minimum=1)
-    if len(controls) ** lookahead > MAX_PATHS:
-        raise lat.error(
-            "lookahead", f"|U|^L = {len(controls)}^{lookahead} paths per vehicle exceeds the limit {MAX_PATHS}"
-        )
+    check_lattice_size(lat, controls, lookahead)
     mis = top.table("mission", None)
     if mis is not None:
         mis.reject_unknown(("stages",))

@@ -218,6 +218,8 @@ BAD_PROBLEMS = [
     (_with(lookahead=3), "field.rows"),
     (_with(lookahead=1.5), "lookahead"),
     (_with(controls=[0, 0]), "controls"),
+    (_with(controls=list(range(-70, 70)), lookahead=1, field={"x_min": 0, "rows": [[0.0] * 12]}), "controls"),
+    (_with(controls=[-2, -1, 0, 1, 2], lookahead=9), "lookahead"),
     (_with(field={"x_min": 0, "rows": [[0.0] * 12, [0.0] * 11]}), "field.rows[1]"),
     (_with(field={"x_min": 0, "rows": [[0.0] * 12, [0.0, "a"]]}), "field.rows[1]"),
     (_with(field={"x_min": "0", "rows": [[0.0] * 12, [0.0] * 12]}), "field.x_min"),

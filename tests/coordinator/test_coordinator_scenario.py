@@ -142,6 +142,7 @@ BAD = [
     ("lattice", 'lookahead = 9\nfield = "field.csv"\n', "lattice.lookahead"),
     ("lattice", 'controls = [0, 0]\nfield = "field.csv"\nlookahead = 3\n', "lattice.controls"),
     ("lattice", 'controls = "all"\nfield = "field.csv"\nlookahead = 3\n', "lattice.controls"),
+    ("lattice", f'controls = {list(range(-70, 70))}\nfield = "field.csv"\nlookahead = 1\n', "lattice.controls"),
     ("lattice", "lookahead = 3\n", "lattice.field"),
     ("lattice", 'lookahead = 3\nfield = "missing.csv"\n', "lattice.field"),
     ("lattice", "lookahead = 3\nfield = 3\n", "lattice.field"),
