@@ -18,4 +18,5 @@ __all__ = ["BENCHMARKS"]
 #: name -> importable module (imported only when that benchmark runs).
 BENCHMARKS: dict[str, str] = {
     "planners": "bench.planners",
+    "plane": "bench.plane",
 }

@@ -69,9 +69,8 @@ RESERVED_TABLES: tuple[str, ...] = ("plane", "faults", "agent", "netsim")
 _TOP_KEYS: tuple[str, ...] = ("description",)
 #: Largest path set ``|U|**L`` accepted: beyond it one plan needs gigabytes.
 MAX_PATHS: int = 1_000_000
-#: Largest control set accepted. The planners' myopic DP stores back pointers as int8, so
-#: with more than 128 controls best-leader / best-paths silently return wrong plans
-#: (tests/planners/test_myopic.py::test_many_controls_back_pointers); refuse such input.
+#: Largest control set accepted: a UAV with more motion primitives is almost surely a
+#: typo in the scenario (the planners themselves accept up to planners.lattice.MAX_CONTROLS).
 MAX_CONTROLS: int = 128
 
 _BUILTIN_PACKAGE = "coordinator.scenarios"

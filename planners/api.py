@@ -16,9 +16,9 @@ Algorithms (names used by the CLI and the protocols):
 Fallback (:func:`plan_lattice_with_fallback`, used by receding-horizon simulation): a
 heuristic that finds no feasible plan is replaced by the exact optimum, which finds one
 whenever one exists over the window; if none exists over ``L`` steps the horizon is
-shortened step by step. With ``0`` in ``U`` and a feasible current spacing, flying
-straight is always feasible, so the fallback only fails when ``U`` lacks ``0`` and the
-team is trapped.
+shortened step by step and the shorter plan returned (its ``paths`` have fewer columns;
+only the first step is executed). With ``0`` in ``U`` and a feasible current spacing,
+flying straight is always feasible, so shortening only happens when ``U`` lacks ``0``.
 """
 
 from __future__ import annotations
@@ -157,8 +157,8 @@ def plan_lattice_with_fallback(
 ) -> Plan:
     """:func:`plan_lattice`, falling back as the module docs say instead of failing.
 
-    The returned plan always has ``spec.lookahead`` steps; a shortened horizon is padded
-    with straight flight when ``0`` is a control (``fallback`` says what happened).
+    ``fallback`` says what replaced the requested algorithm; a shortened-horizon plan has
+    ``paths`` of shape (N, h), h < L, and ``choices`` index the h-step enumeration.
     """
     try:
         return plan_lattice(spec, window, positions, algorithm)
@@ -175,22 +175,8 @@ def plan_lattice_with_fallback(
             p = plan_lattice(short, FieldWindow(window.x_min, window.rows[:horizon]), positions, "optimal")
         except InfeasibleError:
             continue
-        if 0 not in spec.controls:
-            raise InfeasibleError(f"only a {horizon}-step plan exists and 0 is not a control to extend it")
-        pad = np.repeat(p.paths[:, -1:], spec.lookahead - horizon, axis=1)
-        paths = np.concatenate([p.paths, pad], axis=1)
-        pos = check_positions(spec, window, positions)
-        offs = path_offsets(spec)
-        want = paths - pos[:, None]
-        choices = tuple(int(np.flatnonzero((offs == want[n]).all(axis=1))[0]) for n in range(pos.shape[0]))
-        return Plan(
-            algorithm,
-            lattice_team_return(window, paths),
-            choices,
-            paths,
-            p.elapsed_s,
-            fallback=f"optimal over {horizon} steps",
-        )
+        # Only the first step is executed: a shorter plan is as good a decision as any.
+        return replace(p, algorithm=algorithm, fallback=f"optimal over {horizon} step{'s' if horizon > 1 else ''}")
     raise InfeasibleError("no feasible joint plan, even one step ahead")
 
 

@@ -56,8 +56,10 @@ class ChainResult:
 
 def first_argmax(values: np.ndarray) -> int:
     """Index of the first maximum (the tie rule); raises if every value is ``-inf``."""
+    if values.shape[0] == 0:
+        raise InfeasibleError("no feasible joint plan (a vehicle has no candidates)")
     j = int(np.argmax(values))
-    if values.shape[0] == 0 or values[j] == -np.inf:
+    if values[j] == -np.inf:
         raise InfeasibleError("no feasible joint plan")
     return j
 
@@ -188,6 +190,8 @@ def chain_dp_naive(problem: ChainProblem) -> ChainResult:
                 )
         m = mu[:, None] + b.returns[None, :]
         m[~feasible] = -np.inf
+        if m.size == 0:
+            raise InfeasibleError("no feasible joint plan (a vehicle has no candidates)")
         col_max = m.max(axis=0)
         # Tie rule among maximisers: larger mu_i, then smaller i (see forward_step).
         tied = np.where((m == col_max[None, :]) & feasible, mu[:, None], -np.inf)

@@ -34,6 +34,7 @@ from .errors import ProblemError
 
 __all__ = [
     "DEFAULT_CONTROLS",
+    "MAX_CONTROLS",
     "LatticeSpec",
     "FieldWindow",
     "path_offsets",
@@ -47,6 +48,8 @@ __all__ = [
 ]
 
 DEFAULT_CONTROLS: tuple[int, ...] = (-2, -1, 0, 1, 2)
+#: Largest control set (the DPs store control indices as int16).
+MAX_CONTROLS = 32767
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,8 @@ class LatticeSpec:
     def __post_init__(self) -> None:
         if len(self.controls) == 0 or len(set(self.controls)) != len(self.controls):
             raise ProblemError("controls: must be a non-empty list of distinct integers")
+        if len(self.controls) > MAX_CONTROLS:
+            raise ProblemError(f"controls: at most {MAX_CONTROLS} controls are supported, got {len(self.controls)}")
         if not all(isinstance(u, (int, np.integer)) and not isinstance(u, bool) for u in self.controls):
             raise ProblemError("controls: must be integers")
         if not isinstance(self.lookahead, (int, np.integer)) or self.lookahead < 1:
@@ -112,7 +117,9 @@ class FieldWindow:
     rows: np.ndarray
 
     def __post_init__(self) -> None:
-        if self.rows.ndim != 2 or self.rows.shape[1] == 0:
+        if isinstance(self.x_min, bool) or not isinstance(self.x_min, (int, np.integer)):
+            raise ProblemError(f"field.x_min: must be an integer, got {self.x_min!r}")
+        if not isinstance(self.rows, np.ndarray) or self.rows.ndim != 2 or self.rows.shape[1] == 0:
             raise ProblemError("field.rows: must be a non-empty 2-D array")
         if not np.isfinite(self.rows).all():
             raise ProblemError("field.rows: returns must be finite numbers")

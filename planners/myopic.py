@@ -62,7 +62,8 @@ def _dp(spec: LatticeSpec, window: FieldWindow, start: int, allowed: np.ndarray 
     width = grid.shape[0]
     v = np.full((batch, width), -np.inf)
     v[:, origin] = 0.0
-    back = np.zeros((L, batch, width), dtype=np.int8)
+    # Control indices: int16 holds any control set a lattice can sensibly have.
+    back = np.zeros((L, batch, width), dtype=np.int16)
     cand = np.empty((len(u), batch, width))
     for step in range(1, L + 1):
         r = window.values_at(step, grid)

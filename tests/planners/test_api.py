@@ -170,20 +170,12 @@ def test_field_edge_only_a_shorter_horizon(alg: str) -> None:
     short = LatticeSpec((1, 2), 1, 0, 3)
     p1 = plan_lattice(short, FieldWindow(0, EDGE_WINDOW_ROWS[:1]), EDGE_POS, "optimal")
     np.testing.assert_array_equal(p1.paths, [[3], [5]])
-    # ... but the documented fallback cannot extend it without a 0 control: it says so.
-    with pytest.raises(InfeasibleError, match="only a 1-step plan exists"):
-        plan_lattice_with_fallback(EDGE_SPEC, window, EDGE_POS, alg)
+    # ... and the documented fallback returns it: only the first step is executed.
+    plan = plan_lattice_with_fallback(EDGE_SPEC, window, EDGE_POS, alg)
+    assert plan.fallback == "optimal over 1 step"
+    np.testing.assert_array_equal(plan.paths, [[3], [5]])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "plan_lattice_with_fallback never returns a shortened-horizon plan: it only pads with "
-        "straight flight, which needs 0 in U, and with 0 in U the full horizon is always feasible, "
-        "so the padding branch is unreachable and a team that can still take its next step "
-        "(here a 1-step plan exists) gets InfeasibleError"
-    ),
-)
 def test_field_edge_fallback_returns_an_executable_plan() -> None:
     window = FieldWindow(0, EDGE_WINDOW_ROWS)
     plan = plan_lattice_with_fallback(EDGE_SPEC, window, EDGE_POS, "optimal")
@@ -267,13 +259,6 @@ def test_bad_field(rows: np.ndarray) -> None:
         FieldWindow(0, rows)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "FieldWindow does not validate x_min: a non-integer x_min (0.5) gives an IndexError and a "
-        "string gives a numpy UFuncTypeError at planning time instead of a ProblemError naming x_min"
-    ),
-)
 @pytest.mark.parametrize("x_min", [0.5, "0"])
 def test_bad_field_x_min(x_min: object) -> None:
     spec = LatticeSpec((-1, 0, 1), 1, 0, 3)

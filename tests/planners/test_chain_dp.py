@@ -152,12 +152,6 @@ def test_first_argmax_and_backtrack() -> None:
     assert (value, choices) == (3.0, (2, 0, 1))
 
 
-EMPTY_BUG = (
-    "first_argmax calls np.argmax before its empty check (and the naive DP takes a max over an "
-    "empty column), so an empty candidate set makes chain_dp / chain_dp_naive raise a bare "
-    "ValueError instead of InfeasibleError; brute_force, best_leader and optimal_best_path raise "
-    "InfeasibleError"
-)
 
 
 def _with_empty_set(empty_at: int):  # noqa: ANN202
@@ -179,14 +173,12 @@ def test_empty_candidate_set_is_infeasible() -> None:
         chain_dp(_with_empty_set(0))
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=EMPTY_BUG)
 @pytest.mark.parametrize(("impl", "empty_at"), [(chain_dp, 1), (chain_dp_naive, 0), (chain_dp_naive, 1)])
 def test_empty_candidate_set_is_infeasible_bug(impl, empty_at: int) -> None:  # noqa: ANN001
     with pytest.raises(InfeasibleError):
         impl(_with_empty_set(empty_at))
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=EMPTY_BUG)
 def test_first_argmax_of_nothing_is_infeasible() -> None:
     with pytest.raises(InfeasibleError):
         first_argmax(np.array([]))

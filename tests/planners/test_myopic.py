@@ -138,16 +138,6 @@ def test_dp_grid_is_the_reachable_window(ref) -> None:
         assert got.endpoints.tolist() == list(range(lo, hi + 1))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "myopic._dp stores the back pointers as int8, so with more than 128 controls the decision "
-        "index wraps: the best path to x + 65 under U = {-70..69} comes back with index -121 and "
-        "positions [49]; best-leader and best-paths then return a wrong plan (worth 0 instead of 5) "
-        "while optimal and brute-force are right. Either reject |U| > 128 in LatticeSpec or widen "
-        "the back pointers."
-    ),
-)
 def test_many_controls_back_pointers() -> None:
     from planners import FieldWindow, LatticeSpec, ProblemError, plan_lattice
 
