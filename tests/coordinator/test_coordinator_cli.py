@@ -363,9 +363,11 @@ def test_infeasible_plan_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_infeasible_mission_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # U = {1}: the team drifts right. Stage 1 has no 2-step plan but the fallback's
+    # 1-step plan still moves it to (2, 5); at stage 2 even one step leaves the field.
     p = lattice_scenario(tmp_path, np.zeros((6, 6)), positions=[0, 3], lookahead=2, stages=3, controls=(1,))
     code, _, err = run(capsys, "simulate", p)
-    assert code == 3 and "stage 1:" in _one_line_error(err)
+    assert code == 3 and "stage 2:" in _one_line_error(err)
 
 
 def test_ctrl_c_exits_130_without_traceback(
