@@ -109,11 +109,12 @@ def test_stages_argument_and_short_field(tmp_path: Path) -> None:
 
 
 def test_no_feasible_plan_names_the_stage(tmp_path: Path) -> None:
-    # Only u = +1: the team drifts right and runs out of field at stage 1 (L = 2, width 6).
+    # Only u = +1: the team drifts right. At stage 1 no 2-step plan stays in the field
+    # (width 6), but the fallback's 1-step plan does; at stage 2 even one step leaves it.
     p = lattice_scenario(tmp_path, np.zeros((6, 6)), positions=[0, 3], lookahead=2, stages=3, controls=(1,))
     with pytest.raises(InfeasibleError) as info:
         simulate(load_scenario(p), "optimal")
-    assert info.value.stage == 1 and str(info.value).startswith("stage 1: ")
+    assert info.value.stage == 2 and str(info.value).startswith("stage 2: ")
 
 
 def test_fallback_is_recorded_and_the_mission_stays_feasible(tmp_path: Path) -> None:
