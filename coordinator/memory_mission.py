@@ -129,6 +129,7 @@ def run_lattice_memory_mission(
         for i in restart:
             runners[i] = start_agent(i, synced=False)
             runners[i].hello()
+            clock.await_hello(i)
             events.append(f"agent {i} restarted")
         return events
 

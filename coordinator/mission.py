@@ -11,17 +11,22 @@ from __future__ import annotations
 
 import secrets
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
-from netsim.errors import NetsimError
+from netsim.errors import FaultError, NetsimError
+from netsim.faults import FaultSchedule
 from netsim.messages import load_key
 from netsim.transport import Node
+from planners import LatticeSpec
 
-from .errors import CoordinatorError
-from .launcher import LaunchError, Processes
+from .errors import CoordinatorError, ScenarioError
+from .analysis import plan_differences, segments, violations
+from .crashes import CrashPlan
+from .launcher import Child, LaunchError, Processes
 from .memory_mission import run_lattice_memory_mission
 from .scenario import Scenario
 from .simulate import SimulationResult, collected_returns, simulate
@@ -49,6 +54,9 @@ class MissionReport:
     startup_s: float
     wall_s: float
     agents: list[dict] = field(default_factory=list)
+    spec: LatticeSpec | None = None
+    field: Any = None
+    faults_file: str | None = None
 
     @property
     def stages(self) -> int:
@@ -97,6 +105,42 @@ class MissionReport:
                     out.setdefault(str(n), []).append(r.stage)
         return out
 
+    def violations(self) -> list[dict[str, Any]]:
+        """Every stage and pair where the spacing left the band, with the cause."""
+        return [] if self.spec is None else violations(self.trajectory, self.spec, self.records)
+
+    def rejected(self) -> dict[str, Any]:
+        """Messages refused: by the netsim, and by the agents (in-memory runs), by reason."""
+        agents: dict[str, int] = {}
+        for a in self.agents:
+            for reason, count in a.get("rejected", {}).items():
+                agents[reason] = agents.get(reason, 0) + int(count)
+            for reason in ("not_neighbour", "wrong_mission", "stale", "duplicate", "buffer_full"):
+                if a.get("counters", {}).get(reason):
+                    agents[f"protocol:{reason}"] = agents.get(f"protocol:{reason}", 0) + int(a["counters"][reason])
+        return {"netsim": dict(self.netsim.get("rejected", {})), "agents": agents}
+
+    def faults(self) -> dict[str, Any]:
+        """Every fault applied (netsim log), with its effect counts, and the coordinator's crash events."""
+        events = [{"stage": r.stage, "event": e} for r in self.records for e in r.events]
+        return {
+            "schedule": self.faults_file,
+            "applied": self.netsim.get("applied", []),
+            "effects": self.netsim.get("faults", []),
+            "commands": self.netsim.get("commands", []),
+            "coordinator": events,
+        }
+
+    def comparison(self) -> dict[str, Any]:
+        """Against the fault-free centralised run: return ratio and the stages that differed, with why."""
+        ref = self.centralised.team_return
+        diffs = [] if self.spec is None else plan_differences(
+            self.trajectory, self.records, self.spec, self.field, self.algorithm)
+        return {
+            "team_return_ratio": (self.team_return / ref) if ref != 0 else None,
+            "plan_differences": diffs,
+        }
+
     def to_json(self) -> dict[str, Any]:
         cen = self.centralised
         return {
@@ -117,7 +161,12 @@ class MissionReport:
             "stage_latency_s": self.stage_latency_s,
             "contingency_stages": self.contingency_stages(),
             "missing_commits": {str(r.stage): r.missing for r in self.records if r.missing},
-            "rejected": self.netsim.get("rejected", {}),
+            "faults": self.faults(),
+            "violations": self.violations(),
+            "segments": segments(self.records, self.trajectory.shape[1]),
+            "comparison": self.comparison(),
+            "messages_by_kind": self.netsim.get("kinds", {}),
+            "rejected": self.rejected(),
             "processes": self.processes,
             "transport": self.transport,
             "mission": self.mission,
@@ -156,6 +205,8 @@ def run_mission(
     ready_timeout_s: float = 60.0,
     key_file: str | None = None,
     zenoh_config: str | None = None,
+    faults: str | Path | None = None,
+    seed: int = 0,
 ) -> MissionReport:
     """Fly ``scenario`` decentralised and centralised; compare.
 
@@ -188,6 +239,11 @@ def run_mission(
         ``$COOPSEARCH_KEY``); a spawned mission makes a fresh key.
     zenoh_config : str, optional
         Zenoh JSON5 config for the coordinator's client session (user/password, TLS).
+    faults : path, optional
+        Fault schedule (TOML, see :mod:`netsim.faults`): the netsim applies the radio
+        faults, the coordinator kills and restarts agents for crash faults.
+    seed : int
+        Seed of the link model's random draws (loss, jitter).
 
     Raises
     ------
@@ -198,6 +254,12 @@ def run_mission(
     team, spec = scenario.team, scenario.spec
     assert team is not None and scenario.lattice is not None
     n = team.n_vehicles
+    schedule = None
+    if faults is not None:
+        try:
+            schedule = FaultSchedule.from_toml_file(faults, n)
+        except (FaultError, NetsimError) as exc:
+            raise ScenarioError(str(exc), source=str(faults)) from exc
     t_start = time.monotonic()
     if transport == "memory":
         field_ = scenario.lattice.field
@@ -205,7 +267,7 @@ def run_mission(
         result = run_lattice_memory_mission(
             spec=spec, field=field_.rows, x_min=field_.x_min, positions=np.asarray(team.positions),
             algorithm=algorithm, stages=n_stages, comm_range=team.comm_range, mission=name,
-            budget_s=budget_s, on_stage=on_stage,
+            budget_s=budget_s, on_stage=on_stage, faults=schedule, seed=seed,
         )
         traj, records, netsim, agents = result.trajectory, result.records, result.netsim, result.agents
         processes: dict[str, Any] = {"netsim": None, "agents": []}
@@ -214,7 +276,7 @@ def run_mission(
         traj, records, netsim, processes, startup = _run_zenoh(
             scenario, algorithm, n_stages, connect=connect, spawn=spawn, mission=mission, period_s=period_s,
             budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s,
-            key_file=key_file, zenoh_config=zenoh_config,
+            key_file=key_file, zenoh_config=zenoh_config, faults=faults, schedule=schedule, seed=seed,
         )
         name = processes["mission"]
         agents = []
@@ -224,7 +286,9 @@ def run_mission(
     centralised = simulate(scenario, algorithm, stages=n_stages)
     returns = collected_returns(scenario.lattice.field, traj)
     return MissionReport(algorithm, transport, name, traj, returns, centralised, records, netsim,
-                         {k: v for k, v in processes.items() if k != "mission"}, startup, wall, agents)
+                         {k: v for k, v in processes.items() if k != "mission"}, startup, wall, agents,
+                         spec=spec, field=scenario.lattice.field,
+                         faults_file=None if faults is None else str(faults))
 
 
 def _run_zenoh(
@@ -241,6 +305,9 @@ def _run_zenoh(
     ready_timeout_s: float,
     key_file: str | None = None,
     zenoh_config: str | None = None,
+    faults: str | Path | None = None,
+    schedule: FaultSchedule | None = None,
+    seed: int = 0,
 ) -> tuple[np.ndarray, list[StageRecord], dict, dict, float]:
     from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
@@ -262,28 +329,57 @@ def _run_zenoh(
         except NetsimError as exc:
             raise CoordinatorError(f"mission key: {exc}") from exc
     env = {"COOPSEARCH_KEY": key.hex()} if (spawn and key is not None) else {}
+    agents: dict[int, Child] = {}
+    restarted: list[int] = []
+    initial_pids: list[int] = []
+
+    def agent_args(i: int) -> list[str]:
+        return ["--id", str(i), "--connect", endpoint, "--mission", name, str(scenario.path)]
+
     t0 = time.monotonic()
     with Processes(env=env) as procs:
         netsim_pid: int | None = None
         if spawn:
             endpoint = connect or f"tcp/127.0.0.1:{free_tcp_port()}"
-            child = procs.spawn(
-                "netsim", "netsim.relay",
-                ["--listen", endpoint, "--mission", name, "--agents", str(n),
-                 "--comm-range", repr(float(team.comm_range)), "--metric", "lateral"],
-                ready_line="READY", timeout_s=ready_timeout_s,
-            )
+            relay_args = ["--listen", endpoint, "--mission", name, "--agents", str(n),
+                          "--comm-range", repr(float(team.comm_range)), "--metric", "lateral", "--seed", str(seed)]
+            if faults is not None:
+                relay_args += ["--faults", str(faults)]
+            child = procs.spawn("netsim", "netsim.relay", relay_args, ready_line="READY", timeout_s=ready_timeout_s)
             netsim_pid = child.pid
             for i in range(n):
-                procs.spawn(f"agent {i}", "agent.main",
-                            ["--id", str(i), "--connect", endpoint, "--mission", name, str(scenario.path)])
+                agents[i] = procs.spawn(f"agent {i}", "agent.main", agent_args(i))
         else:
             endpoint = connect  # type: ignore[assignment]
+        crashes = CrashPlan(schedule)
+        t_mission: list[float] = []
+
+        def before_stage(k: int) -> list[str]:
+            if not t_mission:
+                t_mission.append(time.monotonic())
+            kill, restart = crashes.actions(k, time.monotonic() - t_mission[0])
+            events = []
+            for i in kill:
+                if spawn and i in agents:
+                    agents[i].proc.kill()  # SIGKILL: the autopilot flies the contingency
+                    agents[i].proc.wait()
+                    events.append(f"agent {i} crashed (pid {agents[i].pid} killed)")
+            if kill:
+                time.sleep(0.05)  # let the liveliness of the killed agents lapse first
+            for i in restart:
+                if spawn:
+                    agents[i] = procs.spawn(f"agent {i} (restart)", "agent.main", agent_args(i) + ["--rejoin"])
+                    restarted.append(agents[i].pid)
+                    clock.await_hello(i)
+                    events.append(f"agent {i} restarted (pid {agents[i].pid})")
+            return events
+
         clock = StageClock(
             mission=name, n_agents=n, stages=n_stages, initial=np.asarray(team.positions, dtype=float)[:, None],
             lookahead=spec.lookahead, budget_s=budget_s, grace_s=max(0.5, budget_s * 0.5), period_s=period_s,
-            on_stage=on_stage, algorithm=algorithm, key=key,
+            on_stage=on_stage, algorithm=algorithm, key=key, before_stage=before_stage,
         )
+        initial_pids = [agents[i].pid for i in sorted(agents)]
         try:
             tr = ZenohTransport(name, Node.coordinator(), endpoint, clock.handle, connect_timeout=ready_timeout_s,
                                 config_file=zenoh_config)
@@ -304,7 +400,8 @@ def _run_zenoh(
             if not tr.run(until=lambda: clock.done, timeout=limit):
                 raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
             netsim = tr.query_stats()
-            agent_pids = [clock.hellos.get(i) for i in range(n)]
-    processes = {"netsim": netsim_pid, "agents": agent_pids, "mission": name, "endpoint": endpoint}
+            agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
+    processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
+                 "endpoint": endpoint}
     traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
     return traj, clock.records, netsim, processes, startup

@@ -23,6 +23,8 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period", type=float, metavar="SECONDS", help="fixed stage period (default: as fast as possible)")
     p.add_argument("--deadline", type=float, default=5.0, metavar="SECONDS",
                    help="each stage's deadline (default: %(default)s)")
+    p.add_argument("--faults", metavar="FAULTS.toml", help="fault schedule (docs/faults.md)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the link model's random draws (default: 0)")
     p.add_argument("--in-memory", action="store_true",
                    help="run the identical protocol code in one process on the in-memory network")
     p.add_argument("--connect", metavar="ENDPOINT", help="router endpoint (with --no-spawn: of a netsim started by hand)")
@@ -54,6 +56,7 @@ def _run_mission(args: argparse.Namespace) -> int:
             transport="memory" if args.in_memory else "zenoh",
             connect=args.connect, spawn=not args.no_spawn, mission=args.mission,
             period_s=args.period, budget_s=args.deadline, key_file=args.key_file, zenoh_config=args.zenoh_config,
+            faults=args.faults, seed=args.seed,
             on_stage=(lambda rec: bar.advance()) if bar is not None else None,
         )
     finally:
@@ -92,6 +95,16 @@ def format_mission(result) -> str:  # noqa: ANN001 - MissionReport, imported laz
         f"radio: {msgs['sent']} sent, {msgs['delivered']} delivered, {msgs['dropped_range']} dropped (range), "
         f"{msgs['dropped_fault']} dropped (faults), {msgs['bytes']} bytes",
     ]
+    if j["faults"]["applied"] or j["faults"]["coordinator"]:
+        lines.append(f"faults: {len(j['faults']['applied'])} radio fault events, "
+                     f"{len(j['faults']['coordinator'])} process events")
+    lines.append(f"separation violations: {len(j['violations'])}"
+                 + ("" if not j["violations"] else
+                    " (first: stage {stage}, UAVs {pair}: {cause})".format(**j["violations"][0])))
+    cmp = j["comparison"]
+    if cmp["team_return_ratio"] is not None:
+        lines.append(f"team return vs fault-free centralised: {cmp['team_return_ratio']:.3f}; "
+                     f"{len(cmp['plan_differences'])} stages planned differently from the same state")
     if j["contingency_stages"]:
         lines.append("contingency flown: " + ", ".join(f"UAV {a} at stages {s}" for a, s in j["contingency_stages"].items()))
     if j["processes"].get("netsim"):

@@ -138,6 +138,11 @@ class StageClock:
         self.before_stage = before_stage
         self.started = False
         self.pending_rejoin: set[int] = set()
+        self.awaiting: set[int] = set()
+        self.await_timeout_s = 60.0
+        self._await_timer = None
+        self._prepared: int | None = None
+        self._events: list[str] = []
 
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
@@ -155,10 +160,24 @@ class StageClock:
         self.transport.publish("stage", encode(Shutdown(mission=self.mission, sender=COORDINATOR, reason=reason), self.key))
         self.done = True
 
+    def await_hello(self, agent: int) -> None:
+        """Hold the next stage until ``agent`` (a restarted process) has said Hello."""
+        self.awaiting.add(agent)
+
     def _begin(self, k: int) -> None:
         assert self.transport is not None
         self.started = True
-        events = self.before_stage(k) if self.before_stage is not None else []
+        if self._prepared != k:
+            self._prepared = k
+            self._events = self.before_stage(k) if self.before_stage is not None else []
+        if self.awaiting:
+            if self._await_timer is None:
+                self._await_timer = self.transport.call_later(self.await_timeout_s, lambda: self._give_up(k))
+            return
+        if self._await_timer is not None:
+            self._await_timer.cancel()
+            self._await_timer = None
+        events, self._events = self._events, []
         for n in sorted(self.pending_rejoin):
             rejoin = Rejoin(mission=self.mission, sender=COORDINATOR, recipient=n, stage=k,
                             position=self.trajectory[-1][n], contingency=self.contingency[n])
@@ -171,6 +190,13 @@ class StageClock:
                          algorithm=self.algorithm)
         self.transport.publish("stage", encode(msg, self.key))
         self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
+
+    def _give_up(self, k: int) -> None:
+        self._await_timer = None
+        if self.awaiting and self.current is None and self._prepared == k:
+            self._events += [f"agent {n} did not come back within {self.await_timeout_s:.0f} s" for n in sorted(self.awaiting)]
+            self.awaiting.clear()
+            self._begin(k)
 
     def _deadline(self, k: int) -> None:
         if self.current is not None and self.current.stage == k and self.current.finished_at is None:
@@ -223,6 +249,10 @@ class StageClock:
             if self.started:
                 self.pending_rejoin.add(msg.sender)
             self.hellos[msg.sender] = msg.pid
+            if msg.sender in self.awaiting:
+                self.awaiting.discard(msg.sender)
+                if not self.awaiting and self.current is None and self._prepared is not None and not self.done:
+                    self._begin(self._prepared)
         elif channel == "commit" and isinstance(msg, Commit):
             self._on_commit(msg)
         elif channel == "telemetry" and isinstance(msg, Telemetry):

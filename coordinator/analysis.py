@@ -1,0 +1,111 @@
+"""What a flown mission says about itself: violations, segments, plan differences.
+
+Pure functions over the stage records the coordinator kept and the trajectory flown;
+:class:`coordinator.mission.MissionReport` puts them in the report.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
+
+from .stage_clock import StageRecord
+
+__all__ = ["violations", "segments", "plan_differences", "stage_cause"]
+
+_DOWN = 0
+
+
+def stage_cause(rec: StageRecord, agents: list[int]) -> str:
+    """Why ``agents`` did what they did in stage ``rec``, in a few words."""
+    parts = []
+    missing = [n for n in agents if n in rec.missing]
+    if missing:
+        parts.append("no commit from " + ", ".join(f"UAV {n}" for n in missing) + " (crashed or cut off)")
+    cont = [n for n in agents if rec.contingency.get(n) and n not in rec.missing]
+    if cont:
+        parts.append("contingency flown by " + ", ".join(f"UAV {n}" for n in cont))
+    down = sorted({n for n in agents for side in (0, 1) if rec.links.get(n, (-1, -1))[side] == _DOWN})
+    if down:
+        parts.append("links down at " + ", ".join(f"UAV {n}" for n in down))
+    fb = [n for n in agents if rec.attempt.get(n)]
+    if fb:
+        parts.append("fell back to the exact optimum at " + ", ".join(f"UAV {n}" for n in fb))
+    if rec.events:
+        parts.append("; ".join(rec.events))
+    return "; ".join(parts) or "planned normally"
+
+
+def violations(trajectory: np.ndarray, spec: LatticeSpec, records: list[StageRecord]) -> list[dict[str, Any]]:
+    """Every stage and adjacent pair where ``A_lo < x_{n+1} - x_n < A_hi`` failed.
+
+    ``stage`` is the stage whose step produced the spacing (row ``stage + 1``).
+    """
+    out = []
+    traj = np.asarray(trajectory)
+    for k in range(1, traj.shape[0]):
+        gaps = np.diff(traj[k])
+        for n in np.flatnonzero((gaps <= spec.min_separation) | (gaps >= spec.max_separation)):
+            rec = records[k - 1] if k - 1 < len(records) else None
+            a, b = int(n), int(n) + 1
+            cause = "unknown"
+            if rec is not None:
+                la, lb = rec.links.get(a, (-1, -1))[1], rec.links.get(b, (-1, -1))[0]
+                if la != lb and a not in rec.missing and b not in rec.missing:
+                    cause = f"UAVs {a} and {b} disagreed on their link (up at {'UAV ' + str(a) if la == 1 else 'UAV ' + str(b)})"
+                else:
+                    cause = stage_cause(rec, [a, b])
+            out.append({"stage": k - 1, "pair": [a, b], "spacing": float(gaps[n]), "cause": cause})
+    return out
+
+
+def segments(records: list[StageRecord], n_agents: int) -> list[dict[str, Any]]:
+    """Per stage, the segments the team split into, and links whose two ends disagreed.
+
+    A link counts as broken when either end reports it down or an end did not commit.
+    """
+    out = []
+    for rec in records:
+        cuts, disagree = [], []
+        for a in range(n_agents - 1):
+            b = a + 1
+            ra = rec.links.get(a, (-1, _DOWN))[1] if a not in rec.missing else _DOWN
+            lb = rec.links.get(b, (_DOWN, -1))[0] if b not in rec.missing else _DOWN
+            if ra == _DOWN or lb == _DOWN:
+                cuts.append(a)
+            if a not in rec.missing and b not in rec.missing and ra != lb:
+                disagree.append([a, b])
+        bounds, start = [], 0
+        for a in cuts:
+            bounds.append([start, a])
+            start = a + 1
+        bounds.append([start, n_agents - 1])
+        out.append({"stage": rec.stage, "segments": bounds, "disagreeing_links": disagree})
+    return out
+
+
+def plan_differences(
+    trajectory: np.ndarray, records: list[StageRecord], spec: LatticeSpec, field: Any, algorithm: str
+) -> list[dict[str, Any]]:
+    """Stages where the flown step differs from the centralised plan *from the same state*.
+
+    The fault-free centralised planner is re-run from the positions the team actually had
+    at each stage (so one difference does not mark every later stage), and each
+    difference is explained from the stage record.
+    """
+    out = []
+    traj = np.asarray(trajectory, dtype=np.int64)
+    for k, rec in enumerate(records):
+        try:
+            ref = plan_lattice_with_fallback(spec, field.window(k, spec.lookahead), traj[k], algorithm)
+        except (InfeasibleError, ValueError) as exc:
+            out.append({"stage": k, "agents": [], "why": f"centralised planner: {exc}"})
+            continue
+        differ = [int(n) for n in np.flatnonzero(ref.paths[:, 0] != traj[k + 1])]
+        if differ:
+            involved = sorted({m for n in differ for m in (n - 1, n, n + 1) if 0 <= m < traj.shape[1]})
+            out.append({"stage": k, "agents": differ, "why": stage_cause(rec, involved)})
+    return out
