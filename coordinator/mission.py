@@ -25,6 +25,7 @@ from planners import LatticeSpec
 
 from .errors import CoordinatorError, ScenarioError
 from .analysis import plan_differences, segments, violations
+from . import registry
 from .crashes import CrashPlan
 from .launcher import Child, LaunchError, Processes
 from .memory_mission import run_lattice_memory_mission
@@ -395,11 +396,15 @@ def _run_zenoh(
             # Agents publish their start positions on connecting; give them one round trip.
             tr.poll(0.05)
             startup = time.monotonic() - t0
-            clock.start()
-            limit = n_stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
-            if not tr.run(until=lambda: clock.done, timeout=limit):
-                raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
-            netsim = tr.query_stats()
+            registry.register(name, endpoint, key)  # for `coopsearch fault MISSION ...`
+            try:
+                clock.start()
+                limit = n_stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
+                if not tr.run(until=lambda: clock.done, timeout=limit):
+                    raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
+                netsim = tr.query_stats()
+            finally:
+                registry.unregister(name)
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
     processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
                  "endpoint": endpoint}
