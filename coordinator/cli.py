@@ -163,6 +163,8 @@ def _configure_simulate(p: argparse.ArgumentParser) -> None:
 
 def _configure_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stages", type=positive_int, metavar="K", help="stages to fly (default: the scenario's)")
+    p.add_argument("--central-only", action="store_true",
+                   help="skip the distributed run (one process per UAV over Zenoh)")
     add_json_argument(p)
 
 
@@ -209,11 +211,34 @@ def _run_demo(args: argparse.Namespace) -> int:
     results = {
         alg: _simulate_lattice(scenario, alg, json_out=args.json, label=f"demo {alg:<12}") for alg in DEMO_ALGORITHMS
     }
+    missions = {} if args.central_only else _demo_missions(scenario, json_out=args.json)
     if args.json:
-        print(report.dumps({"scenario": DEMO_SCENARIO, "runs": [r.to_json() for r in results.values()]}))
+        print(report.dumps({"scenario": DEMO_SCENARIO, "runs": [r.to_json() for r in results.values()],
+                            "missions": {a: m.to_json() for a, m in missions.items()}}))
     else:
         print(report.format_demo(scenario, results))
+        if missions:
+            from .mission_cli import format_mission_row
+
+            print("\nThe same team as separate OS processes (one per UAV, plus the netsim), over Zenoh:")
+            for line in format_mission_row(missions):
+                print(line)
     return 0
+
+
+def _demo_missions(scenario: Scenario, *, json_out: bool) -> dict:
+    """Fly the demo scenario decentralised, one process per UAV, for each protocol."""
+    from .mission import run_mission
+
+    out = {}
+    stages = scenario.mission.stages if scenario.mission is not None else 1
+    for alg in ("optimal", "best-leader", "best-paths"):
+        bar = Progress(stages, label=f"mission {alg:<12}", enabled=None if not json_out else False)
+        try:
+            out[alg] = run_mission(scenario, alg, on_stage=lambda rec: bar.advance())
+        finally:
+            bar.close()
+    return out
 
 
 register(Command("plan", "plan one stage of a problem file", _configure_plan, _run_plan))

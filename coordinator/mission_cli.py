@@ -113,6 +113,24 @@ def format_mission(result) -> str:  # noqa: ANN001 - MissionReport, imported laz
     return "\n".join(lines)
 
 
+def format_mission_row(missions: dict) -> list[str]:
+    """One table row per protocol: match, latency, radio traffic."""
+    from .report import table
+
+    rows = []
+    for alg, m in missions.items():
+        j = m.to_json()
+        lat = sorted(x for x in j["stage_latency_s"] if x is not None)
+        msgs = j["messages"]["totals"]
+        rows.append([
+            alg, "yes" if j["matches_centralised"] else f"no (stage {j['first_divergence']})",
+            f"{1e3 * lat[len(lat) // 2]:.1f}" if lat else "-", str(msgs["sent"] // max(1, j["stages"])),
+            str(len(j["violations"])), f"{j['startup_s']:.1f}",
+        ])
+    return table(["protocol", "matches centralised", "median ms/stage", "radio msgs/stage", "violations",
+                  "startup s"], rows).splitlines()
+
+
 def _configure_netsim(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO.toml", nargs="?", help="take team size and comm_range from this scenario")
     p.add_argument("--listen", required=True, metavar="ENDPOINT", help="e.g. tcp/0.0.0.0:7447")
