@@ -255,7 +255,12 @@ class AgentProtocol:
         if isinstance(msg, Ack):
             self._on_ack(msg, now)
             return self._maybe_start(now)
-        if msg.KIND in RELIABLE and msg.stage >= self.stage:
+        late_info = isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.stage < self.stage
+        if late_info and msg.contingency is not None:
+            # What a neighbour flies next stays true after our stage moved on (it may be
+            # all we will know of it if the link now goes down).
+            self._learn(msg.sender, msg.stage + 1, msg.contingency)
+        if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
             c = self._context()
             ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
                       seq=next(c.seq), acked_seq=msg.seq)
