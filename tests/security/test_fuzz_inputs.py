@@ -181,10 +181,11 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
     fly_on(team, stage, algorithm, up)
 
 
-@settings(FUZZ, max_examples=60, derandomize=True, report_multiple_bugs=False)  # deterministic
+@settings(FUZZ, max_examples=80, derandomize=True, report_multiple_bugs=False)  # deterministic
 @given(algorithm=st.sampled_from(ALGORITHMS),
        inputs=st.lists(hostile_message(frozenset({"stage_start", "shutdown", "rejoin"}),
-                                       senders=(-1, -1, 0, 2), recipient=1, stages=(0, 1, 2, 3)),
+                                       senders=(-1, -1, 0, 2), recipient=1,
+                                       stages=(0, 1, 2, 100, m.MAX_SEQ)),
                        min_size=1, max_size=6))
 @pytest.mark.xfail(strict=True, raises=(IndexError, ValueError, MessageError),
                    reason="agent crashes on an authentic StageStart/Rejoin with a stage beyond "
