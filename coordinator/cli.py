@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
-COMMAND_MODULES: tuple[str, ...] = ("coordinator.mission_cli",)
+COMMAND_MODULES: tuple[str, ...] = ("coordinator.mission_cli", "coordinator.fault_cli")
 
 #: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
 DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))
