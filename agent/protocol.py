@@ -335,6 +335,9 @@ class AgentProtocol:
         """
         if stage <= self.stage:
             return False
+        if np.shape(contingency) != self.contingency.shape or np.shape(position) != self.position.shape:
+            self.counters["bad_rejoin"] += 1
+            return False
         self.stage, self.committed, self.st, self.round = stage - 1, True, None, None
         self.position = np.asarray(position, dtype=np.float64).reshape(-1).copy()
         self.contingency = np.asarray(contingency, dtype=np.float64).copy()
@@ -371,6 +374,9 @@ class AgentProtocol:
             self._resolve(link)
 
     def _learn(self, peer: int, stage: int, path: np.ndarray) -> None:
+        if np.shape(path) != self.contingency.shape or not np.isfinite(path).all():
+            self.counters["bad_contingency"] += 1  # authentic but nonsensical: ignore it
+            return
         known = self._known.get(peer)
         if known is None or stage >= known.stage:
             self._known[peer] = _Known(stage, np.asarray(path, dtype=np.float64))
@@ -453,8 +459,13 @@ class AgentProtocol:
         seg = self._segment()
         if seg.first and seg.last and seg.fixed is not None:
             return self._commit(seg.fixed, True, "isolated: contingency")
-        self.round = make_round(self.algorithm, self._context(seg))
-        out = self._apply(self.round.start(), now)
+        try:
+            self.round = make_round(self.algorithm, self._context(seg))
+            out = self._apply(self.round.start(), now)
+        except (ValueError, IndexError) as exc:
+            # E.g. a stage beyond what the sensor can see: nothing to plan with.
+            self.counters[f"cannot_plan:{type(exc).__name__}"] += 1
+            return self._commit_contingency(f"cannot plan: {exc}")
         held, st.held = st.held, []
         for msg in held:
             if self.committed:

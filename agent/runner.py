@@ -101,7 +101,7 @@ class AgentRunner:
         if channel == "stage":
             if isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
-                self._emit(self.protocol.begin_stage(msg.stage, now, msg.deadline_s), now)
+                self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s), now)
             elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
                 p = self.protocol
                 if msg.recipient == p.index and p.rejoin(msg.stage, msg.position, msg.contingency):
@@ -118,15 +118,7 @@ class AgentRunner:
             if msg.KIND not in RADIO_KINDS:
                 self.rejected["radio_kind"] += 1
                 return
-            try:
-                outputs = self.protocol.receive(msg, now)
-            except (ValueError, IndexError) as exc:
-                # A validated message that is still inconsistent with this agent's state
-                # (e.g. a forged geometry of the wrong length) must not crash the UAV.
-                self.rejected["inconsistent"] += 1
-                self.protocol.counters[f"inconsistent:{type(exc).__name__}"] += 1
-                return
-            self._emit(outputs, now)
+            self._emit(self._guarded(self.protocol.receive, msg, now), now)
             return
         self.rejected["channel"] += 1
 
@@ -134,18 +126,31 @@ class AgentRunner:
         """Transport peer handler: a neighbour's liveliness changed."""
         if role == "agent" and self.transport is not None and not self.done:
             now = self.transport.now()
-            self._emit(self.protocol.peer(ident, alive, now), now)
+            self._emit(self._guarded(self.protocol.peer, ident, alive, now), now)
+
+    def _guarded(self, call, *args):  # noqa: ANN001, ANN202 - protocol entry points
+        """Run a protocol entry point; input that is authentic but inconsistent with this
+        agent's state must not crash the UAV (it is counted instead)."""
+        try:
+            return call(*args)
+        except (ValueError, IndexError) as exc:
+            self.rejected["inconsistent"] += 1
+            self.protocol.counters[f"inconsistent:{type(exc).__name__}"] += 1
+            return []
 
     def _tick(self) -> None:
         if self.transport is not None and not self.done:
             now = self.transport.now()
-            self._emit(self.protocol.tick(now), now)
+            self._emit(self._guarded(self.protocol.tick, now), now)
 
     # -- outbound ----------------------------------------------------------------------
 
     def _publish(self, channel: str, msg: Message) -> None:
         assert self.transport is not None
-        self.transport.publish(channel, encode(msg, self.key))
+        try:
+            self.transport.publish(channel, encode(msg, self.key))
+        except (MessageError, TransportError):
+            self.rejected["publish_failed"] += 1
 
     def _emit(self, outputs: list, now: float) -> None:
         assert self.transport is not None

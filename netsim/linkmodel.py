@@ -183,7 +183,7 @@ class LinkModel:
         if self.metric == "lateral":
             return abs(pa[0] - pb[0])
         if len(pa) != len(pb):
-            raise NetsimError(f"positions of agents {a} and {b} differ in dimension")
+            return math.inf  # inconsistent telemetry: never in range (the netsim rejects it first)
         return math.dist(pa, pb)
 
     def in_range(self, a: int, b: int, stage: int | None = None) -> bool:

@@ -239,6 +239,10 @@ class NetsimCore:
                 or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
             self._reject("telemetry")
             return None
+        dims = {len(p) for i in range(self.link.n_agents) if (p := self.link.position(i)) is not None}
+        if dims and msg.position.shape[0] not in dims:
+            self._reject("telemetry_dimension")
+            return None
         try:
             self.link.set_position(tx_agent, msg.position, msg.stage)
         except NetsimError:
