@@ -1,0 +1,224 @@
+"""A rogue Zenoh client attacks a running mission (issue 5, "Intruders and bad input").
+
+The mission runs over real processes, started by hand (netsim + agents as children, the
+coordinator in this process), with a mission key in a 0600 file. A rogue client without the
+key connects to the mission's router, eavesdrops on every key of the layout and, while the
+team flies, publishes on every key: random bytes, truncated and bit-flipped captures,
+well-formed unsigned forgeries of every kind (plans, commits, stage starts, shutdowns,
+rejoins, fault commands, telemetry), the same signed with a wrong key, replays of captured
+messages (older stages; straight into ``radio/rx/<i>``, which bypasses the netsim; on another
+sender's ``radio/tx/<j>``), wrong wire versions, a non-neighbour claiming to be a neighbour
+(``radio/tx/5`` with header sender 2), and liveliness tokens of every role.
+
+Expected: the mission completes with exactly the trajectory of the same mission without the
+rogue, which is the centralised one; every refusal is counted — by the netsim (in the
+report's ``"rejected"``), by the agents (read through :mod:`_counting_agent`, since the report
+does not carry them) and by the coordinator's stage clock.
+
+Known gaps, pinned as ``xfail(strict=True)`` (see ``docs/security.md``):
+
+* ``netsim/stats`` is an unauthenticated queryable: a rogue answering it first rewrites the
+  report's message and rejection counts;
+* ``radio/rx/<i>`` is open to every client: a rogue that forwards captured radio traffic
+  straight into the inboxes defeats the netsim's range model (a "wormhole").
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+import coordinator.mission as mission_mod
+from coordinator.memory_mission import run_lattice_memory_mission
+from coordinator.mission import run_mission
+from coordinator.scenario import load_scenario
+from netsim import keys
+from netsim import messages as m
+from netsim.zenoh_transport import client_config, query_stats
+
+from _security_procs import ROOT, HandMission, Rogue, alive, write_key
+
+EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
+STAGES = 8
+
+
+class RecordingClock(mission_mod.StageClock):
+    """The coordinator's stage clock, remembered so the test can read its rejections."""
+
+    instances: list["RecordingClock"] = []
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        RecordingClock.instances.append(self)
+
+
+def _fly_attacked(tmp_path: Path, scenario_path: Path, n: int, algorithm: str,
+                  monkeypatch: pytest.MonkeyPatch, attacks: tuple[str, ...] | None = None,
+                  comm_range: float | None = None, rogue_cls: type[Rogue] = Rogue):
+    """Fly a hand-started mission under a rogue; return (report, mission, rogue, clock)."""
+    key_file = tmp_path / "mission.key"
+    write_key(key_file)
+    RecordingClock.instances.clear()
+    monkeypatch.setattr(mission_mod, "StageClock", RecordingClock)
+    scenario = load_scenario(scenario_path)
+    with HandMission(scenario_path, n, key_file, tmp_path, comm_range=comm_range) as hm:
+        rogue = rogue_cls(hm.endpoint, hm.mission, n, attacks=attacks)
+        try:
+            rogue.start()
+            report = run_mission(scenario, algorithm, stages=STAGES, spawn=False,
+                                 connect=hm.endpoint, mission=hm.mission, key_file=str(key_file),
+                                 budget_s=5.0, ready_timeout_s=30.0)
+        finally:
+            rogue.stop()
+        codes = hm.wait_agents(timeout=15.0)
+        # -6: the --watch-stdin abort at interpreter exit (test_process_hygiene.py pins it);
+        # the agents' own statistics below say whether they finished the mission.
+        assert all(c in (0, -6) for c in codes), f"agents did not exit: {codes}\n{hm.stderr_tails()}"
+        stats = hm.agent_stats()
+        pids = [p.pid for p in hm.procs]
+    assert not [p for p in pids if alive(p)], "stray processes"
+    return report, hm, rogue, RecordingClock.instances[-1], stats
+
+
+def _netsim_rejected(j: dict) -> dict[str, int]:
+    """The netsim's rejections in a report: ``rejected`` or ``rejected["netsim"]``."""
+    r = j["rejected"]
+    return r["netsim"] if isinstance(r.get("netsim"), dict) else r
+
+
+def _sum(dicts: list[dict], key: str) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for d in dicts:
+        for k, v in d.get(key, {}).items():
+            out[k] = out.get(k, 0) + int(v)
+    return out
+
+
+def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch) -> None:
+    scenario = load_scenario(EXAMPLE1)
+    n = scenario.team.n_vehicles
+    # The same mission without the rogue (spawned: fresh key, own netsim and agents).
+    baseline = run_mission(scenario, "optimal", stages=STAGES)
+    assert baseline.matches_centralised
+
+    report, hm, rogue, clock, agents = _fly_attacked(tmp_path, EXAMPLE1, n, "optimal", monkeypatch)
+    j = report.to_json()
+
+    # The rogue really attacked, during the flight, with everything it has.
+    assert not rogue.errors, rogue.errors[:5]
+    assert rogue.first_stage is not None and rogue.first_stage <= 1 and rogue.last_stage >= STAGES - 2, \
+        (rogue.first_stage, rogue.last_stage)
+    assert set(rogue.sent) == set(Rogue.ATTACKS), rogue.sent
+    assert sum(rogue.sent.values()) > 2000, rogue.sent
+
+    # The result is unchanged.
+    assert j["stages"] == STAGES
+    assert np.array_equal(report.trajectory, baseline.trajectory)
+    assert j["matches_centralised"] and j["first_divergence"] is None
+    assert j["contingency_stages"] == {} and j["missing_commits"] == {}
+    assert j["team_return"] == baseline.team_return
+
+    # The netsim refused and counted: forged/unsigned (mac), wrong version, garbage
+    # (malformed), authentic bytes on another sender's key or bad ids (sender_mismatch),
+    # forged fault commands, forged telemetry.
+    rejected = _netsim_rejected(j)
+    for reason in ("mac", "version", "malformed", "sender_mismatch", "fault_command", "telemetry"):
+        assert rejected.get(reason, 0) > 0, (reason, rejected)
+    assert "internal_error" not in rejected, rejected
+    assert not j["messages"]["totals"]["dropped_range"] and not j["messages"]["totals"]["dropped_fault"]
+
+    # Every agent refused and counted what reached its inbox or the stage channel unrouted.
+    assert all(a.get("done") and a.get("shutdown_reason") == "mission complete" for a in agents), agents
+    agent_rejected = _sum(agents, "rejected")
+    agent_counters = _sum(agents, "counters")
+    for a in agents:
+        # Garbage, truncations, forgeries, wrong versions on rx/<i> and control/stage: an
+        # agent checks the MAC before it parses anything, so all of it counts as "mac".
+        assert a["rejected"].get("mac", 0) > 0, a
+    # Authentic replays (old stages, straight into inboxes, the wrong inbox) are the
+    # protocol's business: dropped as stale, duplicate or not addressed to this agent.
+    assert agent_counters.get("duplicate", 0) + agent_counters.get("stale", 0) > 0, agent_counters
+    assert agent_counters.get("not_neighbour", 0) > 0, agent_counters
+    assert agent_counters.get("stale_stage_start", 0) > 0, agent_counters
+    assert not any(k.startswith("inconsistent") for k in agent_counters), agent_counters
+
+    # The coordinator refused forged and replayed commits, hellos, telemetry.
+    assert clock.rejected.get("mac", 0) > 0, clock.rejected
+    assert clock.rejected.get("late_commit", 0) + clock.rejected.get("duplicate_commit", 0) > 0, \
+        clock.rejected
+
+    # For the record (visible with -s): what was sent and refused where.
+    print(json.dumps({"wall_s": j["wall_s"], "baseline_wall_s": baseline.wall_s,"rogue_sent": dict(rogue.sent), "netsim_rejected": rejected,
+                      "agents_rejected": agent_rejected,
+                      "agents_counters": {k: v for k, v in agent_counters.items()
+                                          if k in ("duplicate", "stale", "not_neighbour",
+                                                   "stale_stage_start", "stale_ack",
+                                                   "duplicate_ack")},
+                      "coordinator_rejected": dict(clock.rejected),
+                      "radio_sent": j["messages"]["totals"]["sent"],
+                      "radio_sent_baseline": baseline.to_json()["messages"]["totals"]["sent"]},
+                     indent=1))
+
+
+def _netsim_only(tmp_path: Path) -> HandMission:
+    """A mission of no agents: just the netsim (router) of EXAMPLE1, with a key."""
+    key_file = tmp_path / "k"
+    write_key(key_file)
+    return HandMission(EXAMPLE1, 0, key_file, tmp_path)
+
+
+@pytest.mark.xfail(strict=True, reason="netsim/stats is an unauthenticated queryable: a rogue "
+                   "queryable's forged JSON reaches the coordinator's report (see docs/security.md)")
+def test_rogue_cannot_forge_the_netsim_statistics(tmp_path: Path) -> None:
+    with _netsim_only(tmp_path) as hm:
+        rogue = zenoh.open(client_config(hm.endpoint))
+        coordinator = zenoh.open(client_config(hm.endpoint))
+        try:
+            forged = json.dumps({"mission": hm.mission, "rejected": {}, "forged": True,
+                                 "totals": {"sent": 0}}).encode()
+            q = rogue.declare_queryable(keys.netsim_stats(hm.mission),
+                                        lambda query: query.reply(query.key_expr, forged))
+            time.sleep(0.3)  # the declaration reaches the router
+            seen = [query_stats(coordinator, hm.mission) for _ in range(5)]
+            q.undeclare()
+        finally:
+            rogue.close()
+            coordinator.close()
+    assert not any(s.get("forged") for s in seen), "a forged statistics reply was accepted"
+
+
+@pytest.mark.xfail(strict=True, reason="radio/rx/<i> is open to every client: forwarding "
+                   "captured radio traffic into the inboxes defeats the range model")
+def test_rogue_cannot_bypass_the_radio_range(tmp_path: Path, monkeypatch) -> None:
+    """comm_range 3 < max_separation 5: the netsim drops out-of-range messages and the team
+    flies segments; a rogue relaying every captured ``radio/tx`` message into its recipient's
+    ``radio/rx`` inbox reconnects them (all bytes authentic, so the MAC cannot tell)."""
+    scenario = load_scenario(EXAMPLE1)
+    f = scenario.lattice.field
+    limited = run_lattice_memory_mission(
+        spec=scenario.spec, field=f.rows, x_min=f.x_min, positions=np.asarray(scenario.team.positions),
+        algorithm="optimal", stages=STAGES, comm_range=3.0)
+    assert limited.netsim["totals"]["dropped_range"] > 0
+
+    class Wormhole(Rogue):
+        done = 0
+
+        def round(self) -> None:  # forward everything new, as fast as it is captured
+            caught = self.capture.snapshot()
+            for key, data in caught[self.done:]:
+                if "/radio/tx/" in key:
+                    h = m.peek_header(data)
+                    dsts = [h.recipient] if h.recipient >= 0 else [d for d in range(self.n) if d != h.sender]
+                    for d in dsts:
+                        self._put("wormhole", keys.radio_rx(self.mission, d), data)
+            self.done = len(caught)
+
+    report, *_ = _fly_attacked(tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
+                               attacks=("wormhole",), comm_range=3.0, rogue_cls=Wormhole)
+    assert np.array_equal(report.trajectory, limited.trajectory), \
+        "the rogue's relaying changed what the range-limited team flew"
