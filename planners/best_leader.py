@@ -24,7 +24,7 @@ import numpy as np
 from .candidates import ChainProblem
 from .errors import InfeasibleError
 from .lattice import FieldWindow, LatticeSpec, check_positions
-from .myopic import best_choice, best_constrained_paths, best_myopic_paths
+from .myopic import best_choice, best_constrained_paths, best_myopic_paths_of_team
 
 __all__ = ["LeaderResult", "wave_totals", "best_leader_lattice", "best_leader"]
 
@@ -114,13 +114,14 @@ def best_leader_lattice(spec: LatticeSpec, window: FieldWindow, positions: np.nd
     index = np.full((n, n), -1, dtype=np.int64)
     rets = np.full((n, n), -np.inf)
     alive = np.ones(n, dtype=bool)
+    own = best_myopic_paths_of_team(spec, window, pos)  # every leader's 4.1, in one batch
+    cols = best_choice(own)
     for m in range(n):
-        own = best_myopic_paths(spec, window, int(pos[m]))
-        col = int(best_choice(own)[0])
+        col = int(cols[m])
         if col < 0:
             alive[m] = False
             continue
-        paths[m, m], index[m, m], rets[m, m] = own.paths[0, col], own.index[0, col], own.values[0, col]
+        paths[m, m], index[m, m], rets[m, m] = own.paths[m, col], own.index[m, col], own.values[m, col]
 
     def extend(v: int, nb: int, waves: list[int], side: str) -> None:
         waves = [m for m in waves if alive[m]]

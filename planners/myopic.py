@@ -16,13 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
 
 from .lattice import FieldWindow, LatticeSpec
 
-__all__ = ["BestPaths", "best_myopic_paths", "best_constrained_paths", "best_choice"]
+__all__ = ["BestPaths", "best_myopic_paths", "best_myopic_paths_of_team", "best_constrained_paths", "best_choice"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,29 +56,54 @@ def _grid(spec: LatticeSpec, start: int) -> tuple[np.ndarray, int]:
     return start + lo_off + np.arange(hi_off - lo_off + 1, dtype=np.int64), -lo_off
 
 
-def _dp(spec: LatticeSpec, window: FieldWindow, start: int, allowed: np.ndarray | None, batch: int) -> BestPaths:
+@lru_cache(maxsize=64)
+def _shift_index(controls: tuple[int, ...], lookahead: int) -> tuple[np.ndarray, int]:
+    """``idx[k, p]``: where cell ``p`` comes from under control ``k``, in the padded grid."""
+    u = np.asarray(controls, dtype=np.int64)
+    lo_off = min(0, lookahead * int(u.min()))
+    hi_off = max(0, lookahead * int(u.max()))
+    width = hi_off - lo_off + 1
+    pad = int(np.abs(u).max())
+    idx = np.arange(width)[None, :] - u[:, None] + pad
+    idx.setflags(write=False)
+    return idx, pad
+
+
+def _rewards(spec: LatticeSpec, window: FieldWindow, grids: np.ndarray) -> np.ndarray:
+    """Returns of every cell at every step, shape (B, L, width); ``-inf`` outside the field."""
+    col = grids - window.x_min
+    inside = (col >= 0) & (col < window.width)
+    out = np.full((grids.shape[0], spec.lookahead, grids.shape[1]), -np.inf)
+    b, c = np.nonzero(inside)
+    out[b, :, c] = window.rows[:, col[b, c]].T
+    return out
+
+
+def _dp(spec: LatticeSpec, window: FieldWindow, start: int | np.ndarray, allowed: np.ndarray | None,
+        batch: int) -> BestPaths:
+    """The batched forward DP; ``start`` may differ per batch entry (then ``endpoints`` is (B, E))."""
     u = np.asarray(spec.controls, dtype=np.int64)
     L = spec.lookahead
-    grid, origin = _grid(spec, start)
-    width = grid.shape[0]
-    v = np.full((batch, width), -np.inf)
-    v[:, origin] = 0.0
+    starts = np.broadcast_to(np.asarray(start, dtype=np.int64).reshape(-1), (batch,))
+    grid0, origin = _grid(spec, 0)
+    width = grid0.shape[0]
+    grids = starts[:, None] + grid0[None, :]
+    reward = _rewards(spec, window, grids)
+    idx, pad = _shift_index(tuple(int(x) for x in spec.controls), L)
+    vp = np.full((batch, width + 2 * pad), -np.inf)
+    vp[:, pad + origin] = 0.0
     # Control indices: int16 holds any control set a lattice can sensibly have.
-    back = np.zeros((L, batch, width), dtype=np.int16)
-    cand = np.empty((len(u), batch, width))
-    for step in range(1, L + 1):
-        r = window.values_at(step, grid)
-        cand.fill(-np.inf)
-        for k, uk in enumerate(u):
-            # cand[k, :, p] = v[:, p - uk] + r[p]
-            if uk >= 0:
-                cand[k, :, uk:] = v[:, : width - uk] + r[uk:]
-            else:
-                cand[k, :, :uk] = v[:, -uk:] + r[:uk]
-        back[step - 1] = np.argmax(cand, axis=0)
-        v = np.max(cand, axis=0)
+    back = np.empty((L, batch, width), dtype=np.int16)
+    v = vp[:, pad : pad + width]
+    for step in range(L):
+        cand = vp[:, idx]  # (B, |U|, width): cand[b, k, p] = v[b, p - u_k]
+        cand += reward[:, None, step, :]  # m = V + R before the max (the shared convention)
+        a = cand.argmax(axis=1)  # first maximum: the smallest control index
+        back[step] = a
+        v = cand.max(axis=1)
         if allowed is not None:
-            v[~allowed[:, step - 1, :]] = -np.inf
+            v[~allowed[:, step, :]] = -np.inf
+        vp[:, pad : pad + width] = v
     # Read back the best path to every cell from the stored decisions.
     base = len(u)
     paths = np.empty((batch, width, L), dtype=np.int64)
@@ -85,12 +111,15 @@ def _dp(spec: LatticeSpec, window: FieldWindow, start: int, allowed: np.ndarray 
     cell = np.broadcast_to(np.arange(width), (batch, width)).copy()
     rows = np.arange(batch)[:, None]
     for step in range(L, 0, -1):
-        paths[:, :, step - 1] = grid[cell]
+        paths[:, :, step - 1] = grids[rows, cell]
         k = back[step - 1][rows, cell].astype(np.int64)
         index += k * base ** (step - 1)
-        cell = np.clip(cell - u[k], 0, width - 1)
+        cell -= u[k]
+        np.maximum(cell, 0, out=cell)  # unreachable cells walk off the grid: keep them on it
+        np.minimum(cell, width - 1, out=cell)
     index[v == -np.inf] = -1
-    return BestPaths(grid, v, paths, index)
+    endpoints = grids[0] if np.all(starts == starts[0]) else grids
+    return BestPaths(endpoints, v.copy(), paths, index)
 
 
 Extra = Sequence[tuple[np.ndarray, Literal["left", "right"]]]
@@ -137,6 +166,23 @@ def best_myopic_paths(spec: LatticeSpec, window: FieldWindow, start: int, extra:
     grid, _ = _grid(spec, int(start))
     mask = _extra_mask(spec, grid, extra)
     return _dp(spec, window, int(start), None if mask is None else mask[None], 1)
+
+
+def best_myopic_paths_of_team(spec: LatticeSpec, window: FieldWindow, starts: np.ndarray) -> BestPaths:
+    """Algorithm 4.1 for several vehicles at once: batch entry ``b`` starts at ``starts[b]``.
+
+    Returns
+    -------
+    BestPaths
+        ``endpoints`` has shape (B, E) when the starts differ (row ``b`` for entry ``b``).
+
+    Notes
+    -----
+    One vectorised DP instead of ``B``: the relative grid and the shifts are the same for
+    every start, only the returns differ.
+    """
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1)
+    return _dp(spec, window, starts, None, starts.shape[0])
 
 
 def best_constrained_paths(
