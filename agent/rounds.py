@@ -224,7 +224,7 @@ class BestPathsRound:
         else:
             best = c.world.myopic(c.stage, c.position, extra=c.segment.extra)
             keep = np.flatnonzero(best.values[0] > -np.inf)
-            self.kept = best.paths[0, keep][..., None].astype(np.float64)
+            self.kept = c.world.to_paths(best.paths[0, keep])
             mu = best.values[0, keep]
         return self._next(mu)
 
@@ -240,7 +240,7 @@ class BestPathsRound:
                 out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]),
                                                            attempt=c.attempt)))
             return out
-        samples = np.rint(self.kept[..., 0]).astype(np.int64)
+        samples = c.world.pack(self.kept)
         msg = ChainForward(**c.header(c.index + 1), origin=c.origin(), samples=samples, values=mu, attempt=c.attempt)
         return [Send(c.index + 1, msg)]
 
@@ -263,7 +263,7 @@ class BestPathsRound:
                 if best.values.shape[0] != msg.values.shape[0]:
                     raise ValueError("chain_forward: values do not match the kept paths")
                 cols, mu, arg = reduced_step(msg.values, best.values)
-                self.kept = best.paths[arg, cols][..., None].astype(np.float64)
+                self.kept = c.world.to_paths(best.paths[arg, cols])
             self.arg = arg
             return self._next(mu)
         if isinstance(msg, ChainBackward) and msg.sender == c.index + 1 and self.kept is not None and not c.segment.last:
@@ -292,7 +292,7 @@ class LeaderRound:
         if seg.fixed is not None:
             fixed = np.asarray(seg.fixed, dtype=np.float64)
             self.own_alive = True
-            self.paths[ctx.index] = np.rint(fixed[:, 0]).astype(np.int64)
+            self.paths[ctx.index] = ctx.world.pack(fixed[None])[0]
             self.rets[ctx.index] = ctx.world.path_value(ctx.stage, ctx.position, fixed)
         else:
             own = ctx.world.myopic(ctx.stage, ctx.position, extra=seg.extra)
@@ -306,9 +306,9 @@ class LeaderRound:
         c = self.ctx
         dst = c.index + direction
         if leaders:
-            paths = np.stack([np.asarray(self.paths[m]) for m in leaders]).astype(np.int64)
+            paths = c.world.pack(c.world.to_paths(np.stack([np.asarray(self.paths[m]) for m in leaders])))
         else:
-            paths = np.zeros((0, c.world.lookahead), dtype=np.int64)
+            paths = c.world.pack(c.world.to_paths(np.zeros((0,) + c.world.path_shape)))
         msg = LeaderSweep(
             **c.header(dst), direction=direction, origin=c.origin(),
             leaders=np.asarray(leaders, dtype=np.int64), paths=paths,
@@ -339,11 +339,11 @@ class LeaderRound:
             fixed = np.asarray(c.segment.fixed, dtype=np.float64)
             own = c.world.fixed(c.stage, c.position, fixed)
             for b, m in enumerate(msg.leaders.tolist()):
-                nb = np.asarray(msg.paths[b], dtype=np.float64).reshape(-1, 1)
+                nb = c.world.to_paths(msg.paths[b : b + 1])[0]
                 ok = bool(c.world.feasible_with(own, nb, side)[0])  # type: ignore[arg-type]
                 if not ok:
                     continue
-                self.paths[m] = np.rint(fixed[:, 0]).astype(np.int64)
+                self.paths[m] = c.world.pack(fixed[None])[0]
                 self.rets[m] = float(own.returns[0])
                 leaders.append(m)
                 sums.append(float(msg.sums[b]) + self.rets[m])
@@ -408,7 +408,7 @@ class LeaderRound:
         c = self.ctx
         if leader not in self.paths:
             return []
-        p = np.asarray(self.paths[leader], dtype=np.float64).reshape(-1, 1)
+        p = c.world.to_paths(np.asarray(self.paths[leader])[None])[0]
         out: Outputs = [Decide(p, f"{self.name}: leader {leader}")]
         if not c.segment.last:
             out.append(Send(c.index + 1, LeaderDecision(**c.header(c.index + 1), leader=leader, attempt=c.attempt)))

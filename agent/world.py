@@ -33,9 +33,17 @@ class AgentWorld(Protocol):
     """The world interface of one agent (its own sensing and dynamics only)."""
 
     lookahead: int
+    #: Shape of one path as the planners return it (lattice: (L,); plane: (S, 2)).
+    path_shape: tuple[int, ...]
 
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         """This vehicle's full candidate set for ``stage`` from ``position``."""
+
+    def to_paths(self, batch: np.ndarray) -> np.ndarray:
+        """Planner or message paths (B, ...) as float paths (B, L, D)."""
+
+    def pack(self, paths: np.ndarray) -> np.ndarray:
+        """Float paths (B, L, D) as message samples (lattice: integers (B, L))."""
 
     def fixed(self, stage: int, position: np.ndarray, path: np.ndarray) -> CandidateSet:
         """A one-candidate set: exactly ``path`` (a head of a segment flies its contingency)."""
@@ -91,6 +99,15 @@ class LatticeWorld:
         self.spec = spec
         self.sensor = sensor
         self.lookahead = spec.lookahead
+        self.path_shape = (spec.lookahead,)
+
+    def to_paths(self, batch: np.ndarray) -> np.ndarray:
+        b = np.asarray(batch, dtype=np.float64)
+        return b if b.ndim == 3 else b.reshape(b.shape[0], self.spec.lookahead, 1)
+
+    def pack(self, paths: np.ndarray) -> np.ndarray:
+        p = np.asarray(paths, dtype=np.float64)
+        return np.rint(p.reshape(p.shape[0], self.spec.lookahead)).astype(np.int64)
 
     @staticmethod
     def _x(position: np.ndarray) -> int:

@@ -25,7 +25,7 @@ from planners import LatticeSpec
 from .crashes import CrashPlan
 from .stage_clock import StageClock, StageRecord
 
-__all__ = ["MemoryMissionResult", "run_lattice_memory_mission"]
+__all__ = ["MemoryMissionResult", "run_lattice_memory_mission", "run_memory_team"]
 
 
 @dataclass
@@ -34,8 +34,8 @@ class MemoryMissionResult:
 
     Attributes
     ----------
-    trajectory : ndarray of int64, shape (stages + 1, N)
-        Lateral positions per stage, row 0 the start.
+    trajectory : ndarray, shape (stages + 1, N) (lattice, int64) or (stages + 1, N, D)
+        Positions per stage, row 0 the start.
     records : list of StageRecord
     netsim : dict
         The netsim's statistics (counters per stage and link, faults applied, rejections).
@@ -97,17 +97,53 @@ def run_lattice_memory_mission(
     MemoryMissionResult
     """
     pos = np.asarray(positions, dtype=np.int64)
+    worlds = [LatticeWorld(spec, LatticeSensor(field, x_min, spec)) for _ in range(pos.shape[0])]
+    result = run_memory_team(
+        worlds=worlds, make_world=lambda i: LatticeWorld(spec, LatticeSensor(field, x_min, spec)),
+        positions=pos[:, None].astype(np.float64), algorithm=algorithm, stages=stages,
+        comm_range=comm_range, metric="lateral", lookahead=spec.lookahead, mission=mission, faults=faults,
+        seed=seed, latency_s=latency_s, budget_s=budget_s, key=key, on_stage=on_stage,
+    )
+    result.trajectory = np.rint(result.trajectory[:, :, 0]).astype(np.int64)
+    return result
+
+
+def run_memory_team(
+    *,
+    worlds: list,
+    make_world: Callable[[int], object],
+    positions: np.ndarray,
+    algorithm: str,
+    stages: int,
+    comm_range: float,
+    metric: str,
+    lookahead: int,
+    mission: str = "memory",
+    faults: FaultSchedule | None = None,
+    seed: int = 0,
+    latency_s: float = 1e-4,
+    budget_s: float = 1.0,
+    key: bytes | None = None,
+    on_stage: Callable[[StageRecord], None] | None = None,
+) -> MemoryMissionResult:
+    """Fly any world's team on a memory network: one :class:`AgentProtocol` per world.
+
+    ``worlds[i]`` is agent ``i``'s :class:`~agent.world.AgentWorld`; ``make_world(i)``
+    builds a fresh one for a restarted process; ``positions`` is (N, D). The returned
+    trajectory is (stages + 1, N, D).
+    """
+    pos = np.asarray(positions, dtype=np.float64)
     n = pos.shape[0]
-    net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric="lateral", faults=faults,
+    net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric=metric, faults=faults,
                         seed=seed, latency=latency_s, key=key)
     runners: list[AgentRunner] = []
     retired: list[AgentRunner] = []  # runners of crashed processes, for the counters
 
     def start_agent(i: int, synced: bool = True) -> AgentRunner:
         # A restarted process knows only the mission and its start, as a real one would.
-        world = LatticeWorld(spec, LatticeSensor(field, x_min, spec))
+        world = worlds[i] if synced else make_world(i)
         proto = AgentProtocol(index=i, n_agents=n, algorithm=algorithm, world=world,
-                              position=np.array([float(pos[i])]), mission=mission, synced=synced)
+                              position=pos[i].copy(), mission=mission, synced=synced)
         runner = AgentRunner(proto, key=key)
         runner.bind(net.attach(Node.agent(i), runner.handle, runner.peer))
         return runner
@@ -133,8 +169,8 @@ def run_lattice_memory_mission(
             events.append(f"agent {i} restarted")
         return events
 
-    clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos[:, None].astype(float),
-                       lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,
+    clock = StageClock(mission=mission, n_agents=n, stages=stages, initial=pos,
+                       lookahead=lookahead, budget_s=budget_s, grace_s=budget_s * 0.5, key=key,
                        on_stage=on_stage, algorithm=algorithm, before_stage=before_stage)
     clock.bind(net.attach(Node.coordinator(), clock.handle))
     for r in runners:
@@ -142,7 +178,7 @@ def run_lattice_memory_mission(
     net.run_until_idle()
     clock.start()
     net.run_until_idle()
-    traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
+    traj = np.stack(clock.trajectory)
     agents = []
     for i, r in enumerate(runners):
         counters: Counter[str] = Counter(r.protocol.counters)

@@ -1,0 +1,61 @@
+"""The same protocol code on the plane world (Example 2): explicit candidate geometry in
+messages, Euclidean separation, one decision per UAV. Fault-free, every protocol must
+return exactly the centralised choice over the same candidate sets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent.plane_world import PlaneWorld
+from coordinator.memory_mission import run_memory_team
+from planners import InfeasibleError, plan_candidates
+from planners.plane.candidates import team_candidates
+from planners.plane.world import random_world
+from coordinator.plane_sim import plane_problem
+
+PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"}
+
+
+def _choice(world: PlaneWorld, plan: np.ndarray) -> int:
+    hits = np.flatnonzero(np.all(np.isclose(world.samples, plan[None]), axis=(1, 2)))
+    assert hits.size >= 1
+    return int(hits[0])
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-leader", "best-paths"])
+@pytest.mark.parametrize("seed", range(12))
+def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
+    pw = random_world(seed, n_vehicles=3, n_threats=15, n_targets=12, k=12)
+    cands = team_candidates(pw)
+    if any(c.k == 0 for c in cands):
+        pytest.skip("a UAV has no candidate path in this world")
+    problem = plane_problem(pw, cands)
+    try:
+        ref = plan_candidates(problem, algorithm)
+    except InfeasibleError:
+        ref = None
+    if ref is None and algorithm != "optimal":
+        try:
+            ref = plan_candidates(problem, "optimal")  # the protocols fall back, as simulate does
+        except InfeasibleError:
+            ref = None
+    worlds = [PlaneWorld(c, pw.min_separation, pw.max_separation) for c in cands]
+    result = run_memory_team(
+        worlds=worlds, make_world=lambda i: worlds[i], positions=np.asarray(pw.starts, dtype=np.float64),
+        algorithm=algorithm, stages=1, comm_range=pw.max_separation, metric="euclidean",
+        lookahead=worlds[0].lookahead, mission="plane",
+    )
+    rec = result.records[0]
+    if ref is None:
+        # Nothing feasible: no agent can commit a plan; every one flies its contingency.
+        assert all(rec.contingency.values())
+        return
+    assert not any(rec.contingency.values()), rec.detail
+    got = tuple(_choice(worlds[n], rec.plans[n]) for n in range(3))
+    assert got == ref.choices
+    kinds = result.netsim["kinds"]["per_stage"]["0"]
+    fell_back = sum(a["counters"].get("fallback", 0) for a in result.agents)
+    if not fell_back:
+        per_link = {"optimal": 2, "best-paths": 2, "best-leader": 3}[algorithm]
+        assert sum(v for k, v in kinds.items() if k in PLANNING_KINDS) == per_link * 2
