@@ -44,6 +44,31 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
 
+def _own_world(scenario, index: int):  # noqa: ANN001, ANN202 - Scenario, (AgentWorld, int, ndarray)
+    """This UAV's world: its sensor on the lattice, or its own candidate paths in the plane."""
+    from coordinator.errors import CoordinatorError
+
+    if scenario.world == "plane":
+        from coordinator.plane_sim import load_plane_world
+        from planners.plane.candidates import vehicle_candidates
+
+        from .plane_world import PlaneWorld
+
+        pw = load_plane_world(scenario)
+        if not 0 <= index < pw.n_vehicles:
+            raise CoordinatorError(f"--id {index} is outside a team of {pw.n_vehicles}")
+        world = PlaneWorld(vehicle_candidates(pw, index), pw.min_separation, pw.max_separation)
+        return world, pw.n_vehicles, np.asarray(pw.starts[index], dtype=np.float64)
+    if scenario.team is None or scenario.lattice is None:
+        raise CoordinatorError(f"{scenario.source}: not a lattice or plane scenario")
+    n = scenario.team.n_vehicles
+    if not 0 <= index < n:
+        raise CoordinatorError(f"--id {index} is outside a team of {n}")
+    spec, field = scenario.spec, scenario.lattice.field
+    world = LatticeWorld(spec, LatticeSensor(field.rows, field.x_min, spec))
+    return world, n, np.array([float(scenario.team.positions[index])])
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one agent process; returns the exit status."""
     from coordinator.errors import CoordinatorError  # the scenario loader's errors
@@ -52,22 +77,14 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
-        if scenario.world != "lattice" or scenario.team is None or scenario.lattice is None:
-            raise CoordinatorError(f"{args.scenario}: agents fly lattice scenarios")
-        n = scenario.team.n_vehicles
-        if not 0 <= args.index < n:
-            raise CoordinatorError(f"--id {args.index} is outside a team of {n}")
+        world, n, position = _own_world(scenario, args.index)
         key = load_key(args.key_file)
     except (CoordinatorError, NetsimError) as exc:
         print(f"coopsearch agent: error: {exc}", file=sys.stderr)
         return 2
-    spec = scenario.spec
-    field = scenario.lattice.field
-    world = LatticeWorld(spec, LatticeSensor(field.rows, field.x_min, spec))
     proto = AgentProtocol(
         index=args.index, n_agents=n, algorithm="optimal", world=world,
-        position=np.array([float(scenario.team.positions[args.index])]), mission=args.mission,
-        synced=not args.rejoin,
+        position=position, mission=args.mission, synced=not args.rejoin,
     )
     runner = AgentRunner(proto, key=key)
     seen_coordinator = threading.Event()

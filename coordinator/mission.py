@@ -251,6 +251,18 @@ def run_mission(
     CoordinatorError
         Bad arguments, a child that fails to start, or a mission that does not finish.
     """
+    if scenario.world == "plane":
+        from .plane_mission import run_plane_mission
+
+        if algorithm not in PROTOCOL_ALGORITHMS:
+            raise CoordinatorError(f"algorithm: a mission runs one of {', '.join(PROTOCOL_ALGORITHMS)}, not {algorithm!r}")
+        if faults is not None:
+            raise ScenarioError("fault schedules apply to lattice missions", source="command line", key="--faults")
+        return run_plane_mission(  # type: ignore[return-value]
+            scenario, algorithm, transport=transport, connect=connect, spawn=spawn, mission=mission,
+            period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s,
+            key_file=key_file, zenoh_config=zenoh_config, seed=seed,
+        )
     n_stages = _check(scenario, algorithm, stages)
     team, spec = scenario.team, scenario.spec
     assert team is not None and scenario.lattice is not None
@@ -312,9 +324,8 @@ def _run_zenoh(
 ) -> tuple[np.ndarray, list[StageRecord], dict, dict, float]:
     from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
-    team, spec = scenario.team, scenario.spec
-    assert team is not None
-    n = team.n_vehicles
+    geometry = _team_geometry(scenario)
+    n = geometry.n
     if spawn and scenario.path is None:
         raise CoordinatorError("a spawned mission needs a scenario file the agents can load")
     if not spawn and connect is None:
@@ -343,7 +354,8 @@ def _run_zenoh(
         if spawn:
             endpoint = connect or f"tcp/127.0.0.1:{free_tcp_port()}"
             relay_args = ["--listen", endpoint, "--mission", name, "--agents", str(n),
-                          "--comm-range", repr(float(team.comm_range)), "--metric", "lateral", "--seed", str(seed)]
+                          "--comm-range", repr(float(geometry.comm_range)), "--metric", geometry.metric,
+                          "--seed", str(seed)]
             if faults is not None:
                 relay_args += ["--faults", str(faults)]
             child = procs.spawn("netsim", "netsim.relay", relay_args, ready_line="READY", timeout_s=ready_timeout_s)
@@ -376,8 +388,8 @@ def _run_zenoh(
             return events
 
         clock = StageClock(
-            mission=name, n_agents=n, stages=n_stages, initial=np.asarray(team.positions, dtype=float)[:, None],
-            lookahead=spec.lookahead, budget_s=budget_s, grace_s=max(0.5, budget_s * 0.5), period_s=period_s,
+            mission=name, n_agents=n, stages=n_stages, initial=geometry.initial,
+            lookahead=geometry.lookahead, budget_s=budget_s, grace_s=max(0.5, budget_s * 0.5), period_s=period_s,
             on_stage=on_stage, algorithm=algorithm, key=key, before_stage=before_stage,
         )
         initial_pids = [agents[i].pid for i in sorted(agents)]
@@ -408,5 +420,30 @@ def _run_zenoh(
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
     processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
                  "endpoint": endpoint}
-    traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
+    traj = np.stack(clock.trajectory)
+    if geometry.metric == "lateral":
+        traj = np.rint(traj[:, :, 0]).astype(np.int64)
     return traj, clock.records, netsim, processes, startup
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    n: int
+    comm_range: float
+    metric: str
+    initial: np.ndarray  # (N, D)
+    lookahead: int  # rows of a plan
+
+
+def _team_geometry(scenario: Scenario) -> _Geometry:
+    """What the coordinator and the netsim must know of a scenario's team."""
+    if scenario.world == "plane":
+        from .plane_sim import load_plane_world
+
+        pw = load_plane_world(scenario)
+        return _Geometry(pw.n_vehicles, float(pw.max_separation), "euclidean",
+                         np.asarray(pw.starts, dtype=np.float64), int(pw.samples))
+    team, spec = scenario.team, scenario.spec
+    assert team is not None
+    return _Geometry(team.n_vehicles, float(team.comm_range), "lateral",
+                     np.asarray(team.positions, dtype=np.float64)[:, None], spec.lookahead)

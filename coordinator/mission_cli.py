@@ -48,7 +48,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     _positive("--period", args.period)
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
-    stages = scenario.mission.stages if scenario.mission is not None else 0
+    stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
     try:
         result = run_mission(
@@ -64,6 +64,10 @@ def _run_mission(args: argparse.Namespace) -> int:
             bar.close()
     if args.json:
         print(report.dumps(result.to_json()))
+    elif scenario.world == "plane":
+        from .plane_mission import format_plane_mission
+
+        print(format_plane_mission(result))  # type: ignore[arg-type]
     else:
         print(format_mission(result))
     return 0

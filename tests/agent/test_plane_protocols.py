@@ -59,3 +59,22 @@ def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
     if not fell_back:
         per_link = {"optimal": 2, "best-paths": 2, "best-leader": 3}[algorithm]
         assert sum(v for k, v in kinds.items() if k in PLANNING_KINDS) == per_link * 2
+
+
+@pytest.mark.parametrize("transport", ["memory", "zenoh"])
+def test_plane_mission_matches_centralised(transport: str) -> None:
+    """`coopsearch mission PLANE.toml`: agents compute their own candidates; the choices match."""
+    import os
+    from pathlib import Path
+
+    from coordinator.mission import run_mission
+    from coordinator.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / "examples" / "plane.toml")
+    report = run_mission(scenario, "best-leader", transport=transport)
+    j = report.to_json()
+    assert j["matches_centralised"], j
+    assert j["choices"] == j["centralised"]["choices"]
+    for pid in [p for p in [j["processes"].get("netsim"), *j["processes"].get("agents", [])] if p]:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
