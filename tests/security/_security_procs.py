@@ -395,8 +395,12 @@ class Rogue:
                     self._put("wrong_key", key, m.encode(msg, self.wrong_key))
         old = [(k, d) for k, d in caught if self._stage_of(d) is not None and self._stage_of(d) < stage]
         if "replay_old_stage" in a and old:
-            for _ in range(10):
-                key, data = self._pick(old)
+            picks = [self._pick(old) for _ in range(10)]
+            for suffix in ("/control/stage", "/control/commit/", "/telemetry/", "/radio/tx/"):
+                some = [(k, d) for k, d in old if suffix in k]  # every kind, every round
+                if some:
+                    picks.append(self._pick(some))
+            for key, data in picks:
                 self._put("replay_old_stage", key, data)
         radio = [(k, d) for k, d in caught if "/radio/tx/" in k]
         if "replay_into_rx" in a and radio:

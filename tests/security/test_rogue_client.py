@@ -59,20 +59,27 @@ class RecordingClock(mission_mod.StageClock):
 
 def _fly_attacked(tmp_path: Path, scenario_path: Path, n: int, algorithm: str,
                   monkeypatch: pytest.MonkeyPatch, attacks: tuple[str, ...] | None = None,
-                  comm_range: float | None = None, rogue_cls: type[Rogue] = Rogue):
-    """Fly a hand-started mission under a rogue; return (report, mission, rogue, clock)."""
+                  comm_range: float | None = None, rogue_cls: type[Rogue] = Rogue,
+                  router_config: Path | None = None, client_config_file: Path | None = None,
+                  rogue_config: Path | None = None):
+    """Fly a hand-started mission under a rogue; return (report, mission, rogue, clock, agent
+    stats). The ``*_config`` are ``--zenoh-config`` files of the netsim, of the agents and the
+    coordinator, and of the rogue."""
     key_file = tmp_path / "mission.key"
     write_key(key_file)
     RecordingClock.instances.clear()
     monkeypatch.setattr(mission_mod, "StageClock", RecordingClock)
     scenario = load_scenario(scenario_path)
-    with HandMission(scenario_path, n, key_file, tmp_path, comm_range=comm_range) as hm:
-        rogue = rogue_cls(hm.endpoint, hm.mission, n, attacks=attacks)
+    with HandMission(scenario_path, n, key_file, tmp_path, comm_range=comm_range,
+                     netsim_config=router_config, agent_config=client_config_file) as hm:
+        rogue = rogue_cls(hm.endpoint, hm.mission, n, attacks=attacks,
+                          config_file=None if rogue_config is None else str(rogue_config))
         try:
             rogue.start()
             report = run_mission(scenario, algorithm, stages=STAGES, spawn=False,
                                  connect=hm.endpoint, mission=hm.mission, key_file=str(key_file),
-                                 budget_s=5.0, ready_timeout_s=30.0)
+                                 budget_s=5.0, ready_timeout_s=30.0,
+                                 zenoh_config=None if client_config_file is None else str(client_config_file))
         finally:
             rogue.stop()
         codes = hm.wait_agents(timeout=15.0)
@@ -192,33 +199,81 @@ def test_rogue_cannot_forge_the_netsim_statistics(tmp_path: Path) -> None:
     assert not any(s.get("forged") for s in seen), "a forged statistics reply was accepted"
 
 
-@pytest.mark.xfail(strict=True, reason="radio/rx/<i> is open to every client: forwarding "
-                   "captured radio traffic into the inboxes defeats the range model")
-def test_rogue_cannot_bypass_the_radio_range(tmp_path: Path, monkeypatch) -> None:
-    """comm_range 3 < max_separation 5: the netsim drops out-of-range messages and the team
-    flies segments; a rogue relaying every captured ``radio/tx`` message into its recipient's
-    ``radio/rx`` inbox reconnects them (all bytes authentic, so the MAC cannot tell)."""
-    scenario = load_scenario(EXAMPLE1)
+class Wormhole(Rogue):
+    """Relays every captured ``radio/tx`` message into its recipients' ``radio/rx`` inboxes,
+    as fast as it is captured."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.done = 0
+
+    def round(self) -> None:
+        caught = self.capture.snapshot()
+        for key, data in caught[self.done:]:
+            if "/radio/tx/" in key:
+                h = m.peek_header(data)
+                dsts = [h.recipient] if h.recipient >= 0 else [d for d in range(self.n) if d != h.sender]
+                for d in dsts:
+                    self._put("wormhole", keys.radio_rx(self.mission, d), data)
+        self.done = len(caught)
+
+
+class WormholeAndForger(Wormhole):
+    """A :class:`Wormhole` that also answers ``netsim/stats`` with forged statistics."""
+
+    FORGED_STATS = {"forged": True, "rejected": {}, "totals": {"sent": 0}}
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._stats_q = self._session.declare_queryable(
+            keys.netsim_stats(self.mission),
+            lambda q: q.reply(q.key_expr, json.dumps(self.FORGED_STATS).encode()))
+
+
+def _range_limited(scenario) -> np.ndarray:
+    """The trajectory of the same mission with comm_range 3 (< max_separation 5), in memory."""
     f = scenario.lattice.field
     limited = run_lattice_memory_mission(
         spec=scenario.spec, field=f.rows, x_min=f.x_min, positions=np.asarray(scenario.team.positions),
         algorithm="optimal", stages=STAGES, comm_range=3.0)
     assert limited.netsim["totals"]["dropped_range"] > 0
+    return limited.trajectory
 
-    class Wormhole(Rogue):
-        done = 0
 
-        def round(self) -> None:  # forward everything new, as fast as it is captured
-            caught = self.capture.snapshot()
-            for key, data in caught[self.done:]:
-                if "/radio/tx/" in key:
-                    h = m.peek_header(data)
-                    dsts = [h.recipient] if h.recipient >= 0 else [d for d in range(self.n) if d != h.sender]
-                    for d in dsts:
-                        self._put("wormhole", keys.radio_rx(self.mission, d), data)
-            self.done = len(caught)
-
+@pytest.mark.xfail(strict=True, reason="radio/rx/<i> is open to every client: forwarding "
+                   "captured radio traffic into the inboxes defeats the range model")
+def test_rogue_cannot_bypass_the_radio_range(tmp_path: Path, monkeypatch) -> None:
+    """comm_range 3 < max_separation 5: the netsim drops out-of-range messages and the team
+    flies segments; a rogue relaying every captured ``radio/tx`` message into its recipient's
+    ``radio/rx`` inbox reconnects them (all bytes authentic, so the MAC cannot tell).
+    (Without the rogue, the real-process run equals the in-memory one.)"""
+    scenario = load_scenario(EXAMPLE1)
+    limited = _range_limited(scenario)
     report, *_ = _fly_attacked(tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
                                attacks=("wormhole",), comm_range=3.0, rogue_cls=Wormhole)
-    assert np.array_equal(report.trajectory, limited.trajectory), \
+    assert np.array_equal(report.trajectory, limited), \
         "the rogue's relaying changed what the range-limited team flew"
+
+
+DEPLOY = ROOT / "deploy" / "zenoh"
+
+
+def test_hardened_router_stops_an_insider_wormhole_and_forged_stats(tmp_path: Path, monkeypatch) -> None:
+    """The same wormhole and stats forgery by an *insider* (valid router credentials, no
+    mission key), against a netsim run with ``deploy/zenoh/router-usrpwd-acl.json5``: the
+    router refuses client publications into ``radio/rx/*`` and client answers on
+    ``netsim/stats``, so the range model holds and the report is the netsim's own."""
+    scenario = load_scenario(EXAMPLE1)
+    limited = _range_limited(scenario)
+    observer = tmp_path / "observer.json5"
+    observer.write_text('{transport: {auth: {usrpwd: {user: "observer", '
+                        'password: "change-me-observer-5b77"}}}}')
+    report, hm, rogue, clock, agents = _fly_attacked(
+        tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
+        attacks=("wormhole",), comm_range=3.0, rogue_cls=WormholeAndForger,
+        router_config=DEPLOY / "router-usrpwd-acl.json5",
+        client_config_file=DEPLOY / "client-usrpwd.json5", rogue_config=observer)
+    assert rogue.sent["wormhole"] > 100 and not rogue.errors, (rogue.sent, rogue.errors[:3])
+    assert np.array_equal(report.trajectory, limited)
+    assert "forged" not in report.netsim and report.netsim.get("mission") == hm.mission
+    assert report.to_json()["messages"]["totals"]["dropped_range"] > 0
