@@ -1,0 +1,210 @@
+"""``coopsearch fault``: argument handling, and live faults injected into a running mission.
+
+The live tests start ``coopsearch mission ... --json --period`` as a subprocess (with a
+private mission registry), find it with :func:`coordinator.registry.running`, inject faults
+with the ``coopsearch fault`` console script, and check the mission's final report: the
+netsim logged each command, applied the fault at the stage boundary it printed, the team
+split where it should, no separation violation, no agent disturbed by the command itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from _process_common import MissionRun, coopsearch, lattice_files
+from coordinator import registry
+from coordinator.cli import main
+from coordinator.fault_cli import build_command, current_stage
+
+# --------------------------------------------------------------------------- arguments
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(["fault", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def private_registry(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    d = tmp_path / "runtime"
+    d.mkdir(mode=0o700)
+    monkeypatch.setenv("COOPSEARCH_RUNTIME_DIR", str(d))
+    return d
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    ([], "expected MISSION ACTION"),
+    (["m"], "expected MISSION ACTION"),
+    (["m", "frob"], "unknown action 'frob'"),
+    (["m", "link-down", "1"], "link-down: expected A B"),
+    (["m", "link-down", "1", "x"], "B: expected an agent index"),
+    (["m", "link-down", "2", "2"], "two different agents"),
+    (["m", "link-down", "-1", "2"], "expected an agent index >= 0"),
+    (["m", "loss", "1.5"], "probability in [0, 1]"),
+    (["m", "loss", "nan"], "probability in [0, 1]"),
+    (["m", "delay", "-0.1"], "finite number >= 0"),
+    (["m", "duplicate", "0.5", "0.2"], "duplicate: expected P"),
+    (["m", "partition", "0,1"], "partition: expected GROUP"),
+    (["m", "partition", "0,1", ","], "empty group"),
+    (["m", "link-down", "1", "2", "--jitter", "0.1"], "--jitter applies to delay only"),
+    (["m", "loss", "0.1", "--one-way"], "--one-way applies to link-down only"),
+    (["m", "partition", "0", "1", "--link", "0", "1"], "--link applies to loss"),
+    (["m", "link-up", "1", "2", "--for-stages", "2"], "acts at once"),
+    (["m", "clear", "x", "--name", "y"], "give the name once"),
+    (["m", "loss", "0.1", "--now", "--from-stage", "3"], "exclude each other"),
+    (["m", "loss", "0.1", "--for-stages", "0"], "positive integer"),
+    (["m", "loss", "0.1", "--for-stages", "2", "--until-stage", "5"], "not allowed with"),
+    (["m", "loss", "0.1", "--timeout", "0"], "--timeout"),
+    (["--list", "m"], "--list takes no MISSION"),
+])
+def test_bad_arguments_exit_2_with_one_line(capsys: pytest.CaptureFixture[str], private_registry: Path,
+                                            argv: list[str], fragment: str) -> None:
+    code, out, err = _run(capsys, *argv)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert fragment in lines[0], lines[0]
+
+
+def test_no_such_mission_exits_1(capsys: pytest.CaptureFixture[str], private_registry: Path) -> None:
+    code, out, err = _run(capsys, "nosuch", "link-down", "1", "2")
+    assert code == 1 and out == ""
+    assert err.strip().splitlines() == [
+        "coopsearch: error: no running mission named 'nosuch' on this machine (running: none)"]
+
+
+def test_list_without_missions(capsys: pytest.CaptureFixture[str], private_registry: Path) -> None:
+    assert _run(capsys, "--list") == (0, "no running missions\n", "")
+
+
+def _ns(action: str, *values: str, **opts: Any) -> argparse.Namespace:
+    base = dict(action=action, values=list(values), link=None, one_way=False, jitter=None, name=None,
+                for_stages=None, until_stage=None, from_stage=None, now=False)
+    return argparse.Namespace(**{**base, **opts})
+
+
+def test_requests_name_their_faults() -> None:
+    r = build_command(_ns("link-down", "3", "2", one_way=True))
+    assert (r.action, r.spec) == ("add", {"kind": "link_down", "a": 3, "b": 2, "bidirectional": False,
+                                          "name": "link-2-3"})
+    assert build_command(_ns("link-up", "2", "3")).names == ["link-2-3"]  # the same name whatever the order
+    assert build_command(_ns("partition", "0,1,2", "3,4")).spec == {"kind": "partition", "groups": [[0, 1, 2], [3, 4]],
+                                                                    "name": "partition"}
+    assert build_command(_ns("loss", "0.3", link=["4", "1"])).spec == {"kind": "loss", "p": 0.3, "a": 4, "b": 1,
+                                                                      "name": "loss-1-4"}
+    assert build_command(_ns("delay", "0.2", jitter=0.1, name="d")).spec == {"kind": "delay", "delay_s": 0.2,
+                                                                            "jitter_s": 0.1, "name": "d"}
+    assert build_command(_ns("duplicate", "0.5")).spec["name"] == "duplicate"
+    assert build_command(_ns("clear")).names == [""]
+    assert build_command(_ns("clear", "loss")).names == ["loss"]
+
+
+def test_current_stage_is_the_latest_the_netsim_saw() -> None:
+    assert current_stage({}) == -1
+    assert current_stage({"per_stage": {"0": {}, "4": {}}, "kinds": {"per_stage": {"3": {}}},
+                          "applied": [{"stage": 2}]}) == 4
+
+
+# --------------------------------------------------------------------------- live
+
+
+def _wait_registered(mission: str, run: MissionRun, timeout_s: float = 60.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert run.proc is not None and run.proc.poll() is None, run.proc.communicate()[1][-2000:]
+        for d in registry.running():
+            if d["mission"] == mission:
+                return d
+        time.sleep(0.1)
+    raise AssertionError(f"mission {mission} never showed up in the registry")
+
+
+def _cli(*argv: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run([*coopsearch(), "fault", *argv], capture_output=True, text=True, env=env, timeout=60)
+
+
+def _from_stage(line: str) -> int:
+    m = re.search(r"from stage (\d+)", line)
+    assert m, line
+    return int(m.group(1))
+
+
+def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: Path) -> None:
+    n, stages = 5, 18
+    scenario = lattice_files(tmp_path, n, stages=stages, seed=3)
+    run = MissionRun(scenario, stages=stages, deadline_s=0.5, period_s=0.5, tag="cli", runtime_dir=private_registry)
+    try:
+        run.start()
+        _wait_registered(run.mission, run)
+        listed = _cli("--list", env=run.env)
+        assert listed.returncode == 0 and run.mission in listed.stdout, listed
+        down = _cli(run.mission, "link-down", "1", "2", "--for-stages", "3", env=run.env)
+        assert down.returncode == 0 and down.stderr == "", down.stderr
+        assert len(down.stdout.splitlines()) == 1
+        s1 = _from_stage(down.stdout)
+        assert f"until stage {s1 + 3}" in down.stdout
+        lossy = _cli(run.mission, "loss", "0.3", "--link", "3", "4", "--now", env=run.env)
+        assert lossy.returncode == 0 and "'loss-3-4'" in lossy.stdout, lossy.stderr
+        oneway = _cli(run.mission, "link-down", "4", "3", "--one-way", "--from-stage", str(s1 + 5),
+                      "--until-stage", str(s1 + 7), env=run.env)
+        assert oneway.returncode == 0, oneway.stderr
+        bad = _cli(run.mission, "link-down", "1", str(n), env=run.env)
+        assert bad.returncode == 2 and "out of range" in bad.stderr, bad
+        time.sleep(1.0)
+        cleared = _cli(run.mission, "clear", "loss-3-4", env=run.env)
+        assert cleared.returncode == 0, cleared.stderr
+        report = run.wait(timeout_s=120)
+        stray = run.stray()
+    finally:
+        run.cleanup()
+    assert not stray, stray
+    faults = report["faults"]
+    cmds = faults["commands"]
+    assert [c.get("action") for c in cmds] == ["add", "add", "add", "clear"], cmds
+    assert json.loads(cmds[0]["argument"]) == {"kind": "link_down", "a": 1, "b": 2, "bidirectional": True,
+                                               "name": "link-1-2", "from_stage": s1, "until_stage": s1 + 3}
+    assert cmds[3]["argument"] == "loss-3-4"
+    events = {(e["name"], e["event"]): e["stage"] for e in faults["applied"]}
+    assert events[("link-1-2", "start")] == s1 and events[("link-1-2", "end")] == s1 + 3
+    assert events[("link-3-4", "start")] == s1 + 5 and events[("link-3-4", "end")] == s1 + 7
+    assert ("loss-3-4", "end") in events
+    for seg in report["segments"]:
+        k = seg["stage"]
+        cuts = [s[1] for s in seg["segments"][:-1]]
+        want = [1] if s1 <= k < s1 + 3 else [3] if s1 + 5 <= k < s1 + 7 else []
+        assert cuts == want, (k, seg)
+    assert report["violations"] == []
+    # The command itself disturbs nobody: no agent missed a commit or was rejoined.
+    assert report["missing_commits"] == {}
+    assert faults["coordinator"] == []
+
+
+@pytest.mark.xfail(strict=True, reason="agent/main.py: every agent treats any coordinator liveliness token as its "
+                                       "coordinator: a second coordinator node (e.g. Node.coordinator(1)) joining "
+                                       "makes all agents re-Hello (and be rejoined), leaving makes all agents stop")
+def test_a_second_coordinator_node_does_not_disturb_the_agents(tmp_path: Path, private_registry: Path) -> None:
+    """Minimal reproducer: connect a ZenohTransport as Node.coordinator(1) for a moment, mid-mission."""
+    from netsim.transport import Node
+    from netsim.zenoh_transport import ZenohTransport
+
+    scenario = lattice_files(tmp_path, 4, stages=8, seed=1)
+    run = MissionRun(scenario, stages=8, deadline_s=0.5, period_s=0.3, tag="two", runtime_dir=private_registry)
+    try:
+        run.start()
+        entry = _wait_registered(run.mission, run)
+        with ZenohTransport(run.mission, Node.coordinator(1), entry["endpoint"], lambda ch, p: None) as tr:
+            tr.poll(0.3)
+        report = run.wait(timeout_s=120)
+    finally:
+        run.cleanup()
+    assert report["missing_commits"] == {}, report["missing_commits"]
+    assert report["faults"]["coordinator"] == [], report["faults"]["coordinator"]
