@@ -17,7 +17,6 @@ once under a reason; an agent still commits every stage by its deadline.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -27,7 +26,7 @@ from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
 from coordinator.stage_clock import StageClock
 from netsim import messages as m
-from netsim.errors import MessageError, NetsimError
+from netsim.errors import MessageError
 from netsim.linkmodel import LinkModel
 from netsim.transport import NetsimCore, Node
 
@@ -83,6 +82,8 @@ def fly_on(team: Team, stage: int, algorithm: str, up: tuple[bool, bool]) -> Non
     up or (no beacon) down: stored state from hostile input is used in later stages."""
     p = team.protocol
     team.transport.advance(team.transport.t + 2.0)  # past the deadline
+    if team.runner.done:  # an authentic Shutdown got through: nothing more to fly
+        return
     if stage >= 0:
         assert p.committed, "the agent did not commit by the deadline"
     for k in (stage + 1, stage + 2):
@@ -146,20 +147,6 @@ def test_agent_mutated_encodings_never_crash(phase: int, algorithm: str, inputs:
     fly_on(team, max(stage, team.protocol.stage), algorithm, (True, False))
 
 
-def without_known_crashes(msg: m.Message | None) -> m.Message | None:
-    """``msg`` with every ``contingency`` array reshaped to (L, 1), its values kept.
-
-    A contingency of another shape crashes the agent later (see
-    :func:`test_repro_beacon_contingency_of_wrong_shape`); this keeps the broad fuzzer green,
-    and able to find *other* crashes, until that is fixed. Drop it then.
-    """
-    c = getattr(msg, "contingency", None)
-    if not isinstance(c, np.ndarray) or c.shape == (SPEC.lookahead, 1):
-        return msg
-    fixed = np.resize(np.asarray(c, dtype=np.float64).reshape(-1), (SPEC.lookahead, 1))
-    return dataclasses.replace(msg, contingency=fixed)
-
-
 RADIO_NONSENSE = st.lists(
     hostile_message(frozenset(m.MESSAGE_KINDS) - {"stage_start", "shutdown"},
                     senders=(0, 1, 2, 3, -1), stages=(0, 1)),
@@ -175,7 +162,7 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
     in every phase of a stage; then two more stages with some links down."""
     team = make_agent()
     stage = to_phase(team, phase, algorithm)
-    for msg in map(without_known_crashes, inputs):
+    for msg in inputs:
         if msg is not None:
             feed(team, "radio", m.encode(msg, KEY))
     fly_on(team, stage, algorithm, up)
@@ -187,9 +174,9 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
                                        senders=(-1, -1, 0, 2), recipient=1,
                                        stages=(0, 1, 2, 100, m.MAX_SEQ)),
                        min_size=1, max_size=6))
-@pytest.mark.xfail(strict=True, raises=(IndexError, ValueError, MessageError),
-                   reason="agent crashes on an authentic StageStart/Rejoin with a stage beyond "
-                   "the field or at MAX_SEQ, or a Rejoin contingency of the wrong shape")
+@pytest.mark.xfail(strict=True, raises=MessageError,
+                   reason="agent crashes on an authentic StageStart or Rejoin at stage MAX_SEQ "
+                   "(see test_repro_stage_start_at_max_seq)")
 def test_agent_authentic_control_nonsense_never_crashes(algorithm: str, inputs: list) -> None:
     """Correctly signed control messages (as only the coordinator can send) with hostile
     values: huge stages, tiny or huge deadlines, rejoins with wrong shapes; the neighbours
@@ -204,13 +191,20 @@ def test_agent_authentic_control_nonsense_never_crashes(algorithm: str, inputs: 
         team.transport.advance(team.transport.t + 0.5)
 
 
-# Concrete reproducers of what the fuzzer above finds (each also xfail, strict).
+# Concrete reproducers of what the fuzzers found. Fixed ones stay as regression tests: no
+# exception, the refusal is counted, and the agent still commits by the deadline.
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="StageStart.stage beyond the field: LatticeSensor.window raises "
-                   "IndexError when the round starts in a timer (AgentProtocol.tick -> "
-                   "_maybe_start -> make_round), outside the runner's guard")
+COUNTED = ("bad_", "cannot_plan", "inconsistent")
+
+
+def refusals(team: Team) -> int:
+    """Inputs the agent refused as inconsistent with its state (protocol or runner)."""
+    p = sum(v for k, v in team.protocol.counters.items() if k.startswith(COUNTED))
+    return p + sum(v for k, v in team.runner.rejected.items() if k.startswith(COUNTED))
+
+
 def test_repro_stage_start_beyond_the_field() -> None:
+    """Fixed: IndexError from LatticeSensor.window when the round started in a timer."""
     team = make_agent()
     team.stage_start(10_000)
     team.runner.handle("radio", team.signed(m.Beacon(  # left link up, right stays silent
@@ -220,6 +214,8 @@ def test_repro_stage_start_beyond_the_field() -> None:
         mission=MISSION, sender=0, recipient=1, stage=10_000, seq=2,
         acked_seq=team.beacons_of(10_000)[0])))
     team.transport.advance(0.5)  # probe time: the round starts and senses the field
+    team.transport.advance(2.0)
+    assert refusals(team) >= 1 and 10_000 in commits(team) and commits(team)[10_000].contingency
 
 
 @pytest.mark.xfail(strict=True, raises=MessageError,
@@ -232,11 +228,9 @@ def test_repro_stage_start_at_max_seq() -> None:
     team.transport.advance(1.0)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="a neighbour's Beacon contingency of the wrong length is stored, and "
-                   "LatticeWorld.roll raises ValueError in a later stage's timer (outside the "
-                   "runner's guard) when that link is down")
 def test_repro_beacon_contingency_of_wrong_shape() -> None:
+    """Fixed: a stored neighbour contingency of the wrong length made LatticeWorld.roll raise
+    in a later stage's timer, once that link was down."""
     team = make_agent()
     team.stage_start(0)
     team.links_up(0)
@@ -252,13 +246,12 @@ def test_repro_beacon_contingency_of_wrong_shape() -> None:
     team.runner.handle("radio", team.signed(m.Ack(
         mission=MISSION, sender=0, recipient=1, stage=1, seq=1001, acked_seq=mine[0])))
     team.transport.advance(10.0)  # probe time: right link down -> _segment -> roll -> raise
+    assert refusals(team) >= 1 and set(commits(team)) == {0, 1}
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="Rejoin.contingency of the wrong length is stored as is; "
-                   "LatticeWorld.roll raises ValueError when the next stage commits it, in a "
-                   "timer, outside the runner's guard")
 def test_repro_rejoin_of_wrong_shape() -> None:
+    """Fixed: a Rejoin contingency of the wrong length was stored as is and made
+    LatticeWorld.roll raise when a later stage committed it."""
     team = make_agent()
     team.runner.handle("stage", team.signed(m.Rejoin(
         mission=MISSION, sender=m.COORDINATOR, recipient=1, stage=1,
@@ -267,6 +260,7 @@ def test_repro_rejoin_of_wrong_shape() -> None:
     team.transport.advance(5.0)  # no neighbour answers: isolated, flies the contingency
     team.stage_start(2)
     team.transport.advance(10.0)
+    assert refusals(team) >= 1 and {1, 2} <= set(commits(team))
 
 
 # --- the netsim ----------------------------------------------------------------------------
@@ -324,16 +318,15 @@ def _telemetry(draw: st.DrawFn) -> tuple[int, bytes]:
     return draw(st.sampled_from([agent, agent, N + 3])), m.encode(msg, KEY)
 
 
-@settings(FUZZ, derandomize=True, report_multiple_bugs=False)  # xfail(strict): deterministic
+@FUZZ
 @given(metric=st.sampled_from(["lateral", "euclidean"]),
        telemetry=st.lists(_telemetry(), min_size=1, max_size=8),
        sends=st.lists(st.tuples(st.integers(0, N - 1), st.integers(0, N - 1), st.integers(0, 4)),
                       min_size=1, max_size=10))
-@pytest.mark.xfail(strict=True, raises=NetsimError,
-                   reason="euclidean metric: authentic telemetry of another dimension makes "
-                   "LinkModel.distance raise NetsimError out of NetsimCore.on_radio")
 def test_netsim_on_telemetry_then_routing_never_raises(metric: str, telemetry: list,
                                                        sends: list) -> None:
+    """Authentic telemetry with hostile positions (other dimensions, huge values, wrong
+    sender or key, huge stages), then routing: nothing raises, refusals are counted."""
     core = _core(metric)
     for tx, payload in telemetry:
         before = total(core.rejected)
@@ -344,33 +337,15 @@ def test_netsim_on_telemetry_then_routing_never_raises(metric: str, telemetry: l
             core.on_radio(src, _ok_radio(src, dst, stage), float(stage))
 
 
-@FUZZ
-@given(metric=st.sampled_from(["lateral"]),
-       telemetry=st.lists(_telemetry(), min_size=1, max_size=8),
-       sends=st.lists(st.tuples(st.integers(0, N - 1), st.integers(0, N - 1), st.integers(0, 4)),
-                      min_size=1, max_size=10))
-def test_netsim_on_telemetry_lateral_never_raises(metric: str, telemetry: list, sends: list) -> None:
-    """The lateral metric (every lattice mission) only reads coordinate 0: no dimension trap."""
-    core = _core(metric)
-    for tx, payload in telemetry:
-        before = total(core.rejected)
-        if core.on_telemetry(tx, payload) is None:
-            assert total(core.rejected) == before + 1
-    for src, dst, stage in sends:
-        if src != dst:
-            core.on_radio(src, _ok_radio(src, dst, stage), float(stage))
-
-
-@pytest.mark.xfail(strict=True, raises=NetsimError,
-                   reason="LinkModel.distance raises for positions of different dimensions")
 def test_repro_euclidean_dimension_mismatch() -> None:
-    """Two authentic telemetries of different dimensions; routing must refuse (and count),
-    not raise. (The relay's catch-all turns it into ``internal_error``; the memory network
-    and any other NetsimCore user crash.)"""
+    """Fixed: two authentic telemetries of different dimensions made LinkModel.distance raise
+    NetsimError out of on_radio (the relay's catch-all hid it as ``internal_error``)."""
     core = NetsimCore(MISSION, LinkModel(2, 3.0, "euclidean"), KEY)
     core.on_telemetry(0, m.encode(m.Telemetry(mission=MISSION, sender=0, position=np.array([0.0, 0.0])), KEY))
+    before = total(core.rejected)
     core.on_telemetry(1, m.encode(m.Telemetry(mission=MISSION, sender=1, position=np.array([1.0])), KEY))
     core.on_radio(0, _ok_radio(0, 1), 0.0)
+    assert total(core.rejected) >= before + 1
 
 
 _json_leaf = st.one_of(st.none(), st.booleans(), st.integers(-5, 10), st.floats(allow_nan=True),
