@@ -19,4 +19,5 @@ __all__ = ["BENCHMARKS"]
 BENCHMARKS: dict[str, str] = {
     "planners": "bench.planners",
     "plane": "bench.plane",
+    "faults": "bench.faults",
 }
