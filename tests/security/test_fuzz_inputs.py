@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, Phase, assume, given, settings, strategies as st
 
 from coordinator.stage_clock import StageClock
 from netsim import messages as m
@@ -168,7 +168,10 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
     fly_on(team, stage, algorithm, up)
 
 
-@settings(FUZZ, max_examples=80, derandomize=True, report_multiple_bugs=False)  # deterministic
+# An xfail(strict) fuzzer must find its bug on every run (derandomize), and quickly (no
+# shrinking: the reproducer below is already minimal).
+@settings(FUZZ, max_examples=80, derandomize=True, report_multiple_bugs=False,
+          phases=[Phase.explicit, Phase.reuse, Phase.generate])
 @given(algorithm=st.sampled_from(ALGORITHMS),
        inputs=st.lists(hostile_message(frozenset({"stage_start", "shutdown", "rejoin"}),
                                        senders=(-1, -1, 0, 2), recipient=1,
