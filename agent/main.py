@@ -13,6 +13,7 @@ started by hand need no algorithm flag. The mission key (HMAC) comes from
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import threading
 from collections.abc import Sequence
@@ -110,8 +111,10 @@ def run(args: argparse.Namespace) -> int:
         runner.bind(transport)
         if args.watch_stdin:
             def watch() -> None:
+                # os.read, not sys.stdin.buffer: a daemon thread blocked inside the buffered
+                # reader holds its lock at interpreter exit and the process aborts (SIGABRT).
                 try:
-                    while sys.stdin.buffer.read(4096):
+                    while os.read(sys.stdin.fileno(), 4096):
                         pass
                 finally:
                     runner.done = True

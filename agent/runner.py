@@ -19,6 +19,7 @@ next stage, so the netsim uses it for that stage's links).
 
 from __future__ import annotations
 
+import json
 import os
 from collections import Counter
 from typing import Callable
@@ -26,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from netsim.errors import MessageError, TransportError
-from netsim.messages import (COORDINATOR, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode,
+from netsim.messages import (COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode,
                              encode)
 from netsim.transport import Transport
 
@@ -36,6 +37,13 @@ from .rounds import Send
 __all__ = ["AgentRunner", "RADIO_KINDS"]
 
 #: Kinds an agent accepts on its radio inbox.
+#: Protocol counters that count refused input (reported with each commit).
+REPORTED_PROTOCOL_COUNTERS = ("not_neighbour", "wrong_mission", "duplicate", "stale", "stale_ack", "duplicate_ack",
+                              "buffer_full", "bad_contingency", "bad_rejoin", "stale_stage_start", "stale_attempt")
+
+#: Stages from here on are refused: the stage after them must still be encodable.
+MAX_STAGE = MAX_SEQ - 1
+
 RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack", "beacon",
                          "contingency_update"})
 
@@ -73,6 +81,15 @@ class AgentRunner:
         self.done = False
         self.shutdown_reason = ""
 
+    def rejection_summary(self) -> str:
+        """What this agent refused so far (runner and protocol counters), as compact JSON."""
+        counts = dict(self.rejected)
+        for reason in REPORTED_PROTOCOL_COUNTERS:
+            if self.protocol.counters.get(reason):
+                counts[f"protocol:{reason}"] = self.protocol.counters[reason]
+        text = json.dumps(counts, separators=(",", ":"), sort_keys=True)
+        return text if len(text) <= 2048 else "{}"
+
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
         self.transport = transport
@@ -99,7 +116,9 @@ class AgentRunner:
             self.rejected["mission"] += 1
             return
         if channel == "stage":
-            if isinstance(msg, StageStart) and msg.sender == COORDINATOR:
+            if isinstance(msg, (StageStart, Rejoin)) and msg.stage >= MAX_STAGE:
+                self.rejected["stage_out_of_range"] += 1  # no next stage could be numbered
+            elif isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
                 self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s), now)
             elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
@@ -174,7 +193,7 @@ class AgentRunner:
                         mission=p.mission, sender=p.index, recipient=COORDINATOR, stage=o.stage,
                         plan=np.asarray(o.plan, dtype=np.float64), contingency=o.contingency,
                         detail=o.detail[:256], left_link=o.left_link, right_link=o.right_link,
-                        attempt=o.attempt,
+                        attempt=o.attempt, rejected=self.rejection_summary(),
                     ),
                 )
                 if self.on_commit is not None:

@@ -56,8 +56,9 @@ class MissionReport:
     wall_s: float
     agents: list[dict] = field(default_factory=list)
     spec: LatticeSpec | None = None
-    field: Any = None
+    lattice_field: Any = None
     faults_file: str | None = None
+    coordinator_rejected: dict[str, int] = field(default_factory=dict)
 
     @property
     def stages(self) -> int:
@@ -111,15 +112,18 @@ class MissionReport:
         return [] if self.spec is None else violations(self.trajectory, self.spec, self.records)
 
     def rejected(self) -> dict[str, Any]:
-        """Messages refused: by the netsim, and by the agents (in-memory runs), by reason."""
+        """Messages refused by reason: by the netsim, the agents and the coordinator."""
+        from agent.runner import REPORTED_PROTOCOL_COUNTERS
+
         agents: dict[str, int] = {}
         for a in self.agents:
             for reason, count in a.get("rejected", {}).items():
                 agents[reason] = agents.get(reason, 0) + int(count)
-            for reason in ("not_neighbour", "wrong_mission", "stale", "duplicate", "buffer_full"):
+            for reason in REPORTED_PROTOCOL_COUNTERS:
                 if a.get("counters", {}).get(reason):
                     agents[f"protocol:{reason}"] = agents.get(f"protocol:{reason}", 0) + int(a["counters"][reason])
-        return {"netsim": dict(self.netsim.get("rejected", {})), "agents": agents}
+        return {"netsim": dict(self.netsim.get("rejected", {})), "agents": dict(sorted(agents.items())),
+                "coordinator": dict(self.coordinator_rejected)}
 
     def faults(self) -> dict[str, Any]:
         """Every fault applied (netsim log), with its effect counts, and the coordinator's crash events."""
@@ -136,7 +140,7 @@ class MissionReport:
         """Against the fault-free centralised run: return ratio and the stages that differed, with why."""
         ref = self.centralised.team_return
         diffs = [] if self.spec is None else plan_differences(
-            self.trajectory, self.records, self.spec, self.field, self.algorithm)
+            self.trajectory, self.records, self.spec, self.lattice_field, self.algorithm)
         return {
             "team_return_ratio": (self.team_return / ref) if ref != 0 else None,
             "plan_differences": diffs,
@@ -285,6 +289,7 @@ def run_mission(
         traj, records, netsim, agents = result.trajectory, result.records, result.netsim, result.agents
         processes: dict[str, Any] = {"netsim": None, "agents": []}
         startup = 0.0
+        coordinator_rejected = {}
     elif transport == "zenoh":
         traj, records, netsim, processes, startup = _run_zenoh(
             scenario, algorithm, n_stages, connect=connect, spawn=spawn, mission=mission, period_s=period_s,
@@ -292,7 +297,8 @@ def run_mission(
             key_file=key_file, zenoh_config=zenoh_config, faults=faults, schedule=schedule, seed=seed,
         )
         name = processes["mission"]
-        agents = []
+        agents = [{"rejected": r} for r in processes.pop("_agent_rejected")]
+        coordinator_rejected = processes.pop("_coordinator_rejected")
     else:
         raise CoordinatorError(f"transport: expected 'zenoh' or 'memory', got {transport!r}")
     wall = time.monotonic() - t_start
@@ -300,8 +306,9 @@ def run_mission(
     returns = collected_returns(scenario.lattice.field, traj)
     return MissionReport(algorithm, transport, name, traj, returns, centralised, records, netsim,
                          {k: v for k, v in processes.items() if k != "mission"}, startup, wall, agents,
-                         spec=spec, field=scenario.lattice.field,
-                         faults_file=None if faults is None else str(faults))
+                         spec=spec, lattice_field=scenario.lattice.field,
+                         faults_file=None if faults is None else str(faults),
+                         coordinator_rejected=coordinator_rejected)
 
 
 def _run_zenoh(
@@ -419,7 +426,9 @@ def _run_zenoh(
                 registry.unregister(name)
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
     processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
-                 "endpoint": endpoint}
+                 "endpoint": endpoint,
+                 "_agent_rejected": [clock.agent_rejected.get(i, {}) for i in range(n)],
+                 "_coordinator_rejected": dict(clock.rejected)}
     traj = np.stack(clock.trajectory)
     if geometry.metric == "lateral":
         traj = np.rint(traj[:, :, 0]).astype(np.int64)

@@ -13,6 +13,7 @@ after it started.
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable
@@ -138,6 +139,8 @@ class StageClock:
         self.before_stage = before_stage
         self.started = False
         self.pending_rejoin: set[int] = set()
+        # Latest cumulative refusal counts each agent reported (with its commits).
+        self.agent_rejected: dict[int, dict[str, int]] = {}
         self.awaiting: set[int] = set()
         self.await_timeout_s = 60.0
         self._await_timer = None
@@ -276,6 +279,13 @@ class StageClock:
         rec.contingency[msg.sender] = msg.contingency
         rec.detail[msg.sender] = msg.detail
         rec.links[msg.sender] = (msg.left_link, msg.right_link)
+        if msg.rejected:
+            try:
+                counts = json.loads(msg.rejected)
+            except ValueError:
+                counts = None
+            if isinstance(counts, dict) and all(isinstance(v, int) for v in counts.values()):
+                self.agent_rejected[msg.sender] = counts
         rec.attempt[msg.sender] = msg.attempt
         rec.last_commit_at = self.transport.now()
         if len(rec.plans) == self.n:

@@ -511,6 +511,8 @@ class Commit(Message):
     left_link: int = spec(Int(lo=-1, hi=1), -1)
     right_link: int = spec(Int(lo=-1, hi=1), -1)
     attempt: int = spec(_ATTEMPT, 0)
+    # Cumulative counts of input this agent refused, by reason (compact JSON object).
+    rejected: str = spec(Str(2048), "")
 
 
 @register

@@ -177,9 +177,6 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
                                        senders=(-1, -1, 0, 2), recipient=1,
                                        stages=(0, 1, 2, 100, m.MAX_SEQ)),
                        min_size=1, max_size=6))
-@pytest.mark.xfail(strict=True, raises=MessageError,
-                   reason="agent crashes on an authentic StageStart or Rejoin at stage MAX_SEQ "
-                   "(see test_repro_stage_start_at_max_seq)")
 def test_agent_authentic_control_nonsense_never_crashes(algorithm: str, inputs: list) -> None:
     """Correctly signed control messages (as only the coordinator can send) with hostile
     values: huge stages, tiny or huge deadlines, rejoins with wrong shapes; the neighbours
@@ -221,14 +218,13 @@ def test_repro_stage_start_beyond_the_field() -> None:
     assert refusals(team) >= 1 and 10_000 in commits(team) and commits(team)[10_000].contingency
 
 
-@pytest.mark.xfail(strict=True, raises=MessageError,
-                   reason="StageStart.stage = MAX_SEQ: the commit's Telemetry(stage + 1) cannot "
-                   "be encoded and the MessageError escapes AgentRunner._emit")
 def test_repro_stage_start_at_max_seq() -> None:
+    """Fixed: a stage whose successor cannot be numbered is refused and counted."""
     team = make_agent()
     team.runner.handle("stage", m.encode(m.StageStart(
         mission=MISSION, sender=m.COORDINATOR, stage=m.MAX_SEQ, deadline_s=0.0), KEY))
     team.transport.advance(1.0)
+    assert team.runner.rejected["stage_out_of_range"] == 1
 
 
 def test_repro_beacon_contingency_of_wrong_shape() -> None:

@@ -54,8 +54,6 @@ def test_relay_exits_0_on_sigterm_with_watch_stdin() -> None:
     assert rc == 0, f"exit {rc}: {err[-300:]}"
 
 
-@pytest.mark.xfail(strict=True, reason="agent --watch-stdin: exiting after Shutdown with stdin "
-                   "open aborts (exit -6) at interpreter shutdown; read stdin with os.read")
 def test_agent_exits_0_after_shutdown_with_watch_stdin(tmp_path: Path) -> None:
     key_file = tmp_path / "k"
     key = write_key(key_file)
