@@ -11,7 +11,8 @@ as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*`
 ``control/stage`` and ``netsim/fault``, routes each radio message through the
 :class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.transport.NetsimCore`) and republishes
 it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
-(one worker thread owns the state and a delay heap; Zenoh callbacks only enqueue). It answers
+(each sample is routed on the Zenoh callback thread that received it, under one lock; a
+worker thread only releases the copies a delay fault holds back, from a heap). It answers
 ``netsim/stats`` with the JSON statistics and holds the liveliness token ``alive/netsim/0``.
 
 Stdout carries exactly one line, ``READY <endpoint>``, once the router accepts connections;
@@ -54,7 +55,8 @@ _BLOCK = zenoh.CongestionControl.BLOCK
 
 
 class Relay:
-    """The router session plus the netsim worker thread (usable in-process too).
+    """The router session, the netsim routing in its callbacks and the delay worker thread
+    (usable in-process too).
 
     Parameters
     ----------
@@ -70,10 +72,10 @@ class Relay:
         self.core = core
         self.listen = listen
         self._config_file = config_file
-        self._q: queue.SimpleQueue[tuple[str, str, bytes, float]] = queue.SimpleQueue()
+        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # a new delayed copy
         self._delayed: list[tuple[float, int, int, bytes]] = []
         self._dseq = itertools.count()
-        self._lock = threading.Lock()  # core state: worker thread vs stats queries
+        self._lock = threading.Lock()  # core state: callbacks, delay worker, stats queries
         self._stopping = threading.Event()
         self._worker: threading.Thread | None = None
         self._session: zenoh.Session | None = None
@@ -94,19 +96,21 @@ class Relay:
         try:
             self._rx = [s.declare_publisher(keys.radio_rx(m, d), congestion_control=_BLOCK)
                         for d in range(n)]
-            q = self._q
 
-            def enqueue(kind: str):
+            def inbound(kind: str):
                 def cb(sample: zenoh.Sample) -> None:
-                    q.put((kind, str(sample.key_expr), sample.payload.to_bytes(),
-                           time.monotonic()))
+                    # Routed right here: a hand-over to another thread would cost every hop
+                    # a thread wake-up and a GIL transfer (measured: ~15 % of a hop).
+                    if not self._stopping.is_set():
+                        self._process((kind, str(sample.key_expr), sample.payload.to_bytes(),
+                                       time.monotonic()))
                 return cb
 
             self._subs = [
-                s.declare_subscriber(keys.radio_tx_all(m), enqueue("radio")),
-                s.declare_subscriber(keys.telemetry_all(m), enqueue("telemetry")),
-                s.declare_subscriber(keys.control_stage(m), enqueue("stage")),
-                s.declare_subscriber(keys.netsim_fault(m), enqueue("fault")),
+                s.declare_subscriber(keys.radio_tx_all(m), inbound("radio")),
+                s.declare_subscriber(keys.telemetry_all(m), inbound("telemetry")),
+                s.declare_subscriber(keys.control_stage(m), inbound("stage")),
+                s.declare_subscriber(keys.netsim_fault(m), inbound("fault")),
             ]
             self._queryable = s.declare_queryable(keys.netsim_stats(m), self._on_query)
             self._worker = threading.Thread(target=self._run, name="netsim-worker", daemon=True)
@@ -145,6 +149,7 @@ class Relay:
                     self.forwarded += 1
                 else:
                     heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
+                    self._wake.put(None)  # the worker recomputes its next due time
         elif kind == "telemetry":
             try:
                 core.on_telemetry(keys.last_id(key), payload)
@@ -157,32 +162,45 @@ class Relay:
             if err:
                 print(f"netsim: fault command refused: {err}", file=sys.stderr)
 
-    def _run(self) -> None:
-        while not self._stopping.is_set():
-            timeout = 0.2
-            if self._delayed:
-                timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
-            try:
-                item = self._q.get(timeout=timeout)
-            except queue.Empty:
-                item = None
-            try:
-                with self._lock:
-                    if item is not None:
-                        self._handle(*item)
+    def _process(self, item: tuple[str, str, bytes, float] | None) -> None:
+        """Handle one inbound item (None: none) and deliver the delayed copies now due.
+
+        Called on the Zenoh callback thread that received the sample, so a message is routed
+        without a hand-over to another thread; the lock serialises callbacks of different
+        links. Causal order is kept: Zenoh runs the callbacks of one link in order, and a
+        router hands a sample to its local subscribers before it forwards anything that
+        link sent later. Never raises.
+        """
+        try:
+            with self._lock:
+                if item is not None:
+                    self._handle(*item)
+                if self._delayed:
                     now = time.monotonic()
                     while self._delayed and self._delayed[0][0] <= now:
                         _, _, dst, payload = heapq.heappop(self._delayed)
                         self._rx[dst].put(payload)
                         self.forwarded += 1
-            except zenoh.ZError as exc:
-                if self._stopping.is_set():
-                    return
+        except zenoh.ZError as exc:
+            if not self._stopping.is_set():
                 print(f"netsim: publish failed: {exc}", file=sys.stderr)
-            except Exception as exc:  # a bug must not silently stop all routing
-                with self._lock:
-                    self.core._reject("internal_error")
-                print(f"netsim: internal error on {item!r:.80}: {exc!r}", file=sys.stderr)
+        except Exception as exc:  # a bug must not silently stop all routing
+            with self._lock:
+                self.core._reject("internal_error")
+            print(f"netsim: internal error on {item!r:.80}: {exc!r}", file=sys.stderr)
+
+    def _run(self) -> None:
+        # Releases delayed copies when due; woken early when a new one is queued.
+        while not self._stopping.is_set():
+            timeout = 0.2
+            if self._delayed:
+                timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
+            try:
+                self._wake.get(timeout=timeout)
+            except queue.Empty:
+                pass
+            if not self._stopping.is_set():
+                self._process(None)
 
     def close(self) -> None:
         """Stop the worker and close the session (idempotent)."""
