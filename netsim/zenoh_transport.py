@@ -62,10 +62,23 @@ def _as_list(endpoints: str | Iterable[str]) -> list[str]:
     return eps
 
 
+#: Zenoh settings of every mission session unless its config file names the section.
+#: Shared memory off: with it on (Zenoh's default) every process maps a 16 MiB pool and
+#: the pools of its peers (each touched one counts in RSS: +32 MB per agent, +16 MB per
+#: agent in the router), for no latency gain at our message sizes (<= 30 kB on loopback).
+SESSION_DEFAULTS: dict[str, tuple[str, Any]] = {
+    "transport/shared_memory/enabled": ("shared_memory", False),
+}
+
+
 def _config(mode: str, key: str, endpoints: str | Iterable[str], config_file: str | None,
             extra: Mapping[str, Any] | None) -> zenoh.Config:
     try:
         conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+        text = _read_text(config_file) if config_file else ""
+        for path, (section, value) in SESSION_DEFAULTS.items():
+            if section not in text:  # the operator's file decides what it mentions
+                conf.insert_json5(path, json.dumps(value))
         conf.insert_json5("mode", json.dumps(mode))
         conf.insert_json5(key, json.dumps(_as_list(endpoints)))
         # Missions are wired explicitly; multicast scouting would join unrelated sessions.
@@ -75,6 +88,14 @@ def _config(mode: str, key: str, endpoints: str | Iterable[str], config_file: st
     except zenoh.ZError as exc:
         raise TransportError(f"invalid zenoh configuration: {exc}") from exc
     return conf
+
+
+def _read_text(path: str) -> str:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except (OSError, UnicodeDecodeError):
+        return ""  # Config.from_file has already accepted (or refused) the file
 
 
 def router_config(listen: str | Iterable[str], *, config_file: str | None = None,
