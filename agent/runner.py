@@ -58,6 +58,9 @@ class AgentRunner:
         Mission HMAC key; when set, every message is signed and must verify.
     on_commit : callable, optional
         Called with each :class:`~agent.protocol.Committed` (for tests and logs).
+    pid : int, optional
+        The incarnation id announced in Hello (default: this process's pid; an in-memory
+        team gives each simulated process its own).
 
     Attributes
     ----------
@@ -72,8 +75,11 @@ class AgentRunner:
         protocol: AgentProtocol,
         key: bytes | None = None,
         on_commit: Callable[[Committed], None] | None = None,
+        pid: int | None = None,
     ) -> None:
         self.protocol = protocol
+        # Identifies this incarnation of the agent in Hello (the OS pid of its process).
+        self.pid = os.getpid() if pid is None else int(pid)
         self.key = key
         self.on_commit = on_commit
         self.transport: Transport | None = None
@@ -97,7 +103,7 @@ class AgentRunner:
     def hello(self) -> None:
         """Announce this agent to the coordinator (with its position as telemetry)."""
         p = self.protocol
-        self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=os.getpid()))
+        self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=self.pid))
         self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=0, position=p.position))
 
     # -- inbound -----------------------------------------------------------------------

@@ -7,6 +7,7 @@ for thousands of stages in tests.
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from dataclasses import dataclass
 from typing import Callable
@@ -137,6 +138,7 @@ def run_memory_team(
     net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric=metric, faults=faults,
                         seed=seed, latency=latency_s, key=key)
     runners: list[AgentRunner] = []
+    incarnations = itertools.count(1)
     retired: list[AgentRunner] = []  # runners of crashed processes, for the counters
 
     def start_agent(i: int, synced: bool = True) -> AgentRunner:
@@ -144,7 +146,7 @@ def run_memory_team(
         world = worlds[i] if synced else make_world(i)
         proto = AgentProtocol(index=i, n_agents=n, algorithm=algorithm, world=world,
                               position=pos[i].copy(), mission=mission, synced=synced)
-        runner = AgentRunner(proto, key=key)
+        runner = AgentRunner(proto, key=key, pid=next(incarnations))  # as if a new process
         runner.bind(net.attach(Node.agent(i), runner.handle, runner.peer))
         return runner
 

@@ -138,7 +138,8 @@ class StageClock:
         self._dim = dim
         self.before_stage = before_stage
         self.started = False
-        self.pending_rejoin: set[int] = set()
+        self.pending_rejoin: dict[int, int] = {}  # agent -> pid of the process to rejoin
+        self._synced_pids: set[tuple[int, int]] = set()
         # Latest cumulative refusal counts each agent reported (with its commits).
         self.agent_rejected: dict[int, dict[str, int]] = {}
         self.awaiting: set[int] = set()
@@ -181,7 +182,8 @@ class StageClock:
             self._await_timer.cancel()
             self._await_timer = None
         events, self._events = self._events, []
-        for n in sorted(self.pending_rejoin):
+        for n, pid in sorted(self.pending_rejoin.items()):
+            self._synced_pids.add((n, pid))
             rejoin = Rejoin(mission=self.mission, sender=COORDINATOR, recipient=n, stage=k,
                             position=self.trajectory[-1][n], contingency=self.contingency[n])
             self.transport.publish("stage", encode(rejoin, self.key))
@@ -249,8 +251,12 @@ class StageClock:
             self.rejected["sender"] += 1
             return
         if channel == "hello" and isinstance(msg, Hello):
-            if self.started:
-                self.pending_rejoin.add(msg.sender)
+            # A process says Hello more than once (on start, and when it sees us): rejoin
+            # each process once; the ones that started with the mission need none.
+            if not self.started:
+                self._synced_pids.add((msg.sender, msg.pid))
+            elif (msg.sender, msg.pid) not in self._synced_pids:
+                self.pending_rejoin[msg.sender] = msg.pid
             self.hellos[msg.sender] = msg.pid
             if msg.sender in self.awaiting:
                 self.awaiting.discard(msg.sender)

@@ -99,9 +99,6 @@ def test_fault_kind_in_real_processes(tmp_path: Path, name: str) -> None:
         assert all(3 not in v for k, v in report["missing_commits"].items() if int(k) >= f["until_stage"])
 
 
-@pytest.mark.xfail(strict=True, reason="agent/main.py says Hello twice after a restart (on start, and again on "
-                                       "seeing the coordinator's liveliness token), so the coordinator rejoins "
-                                       "the agent twice and reports 'agent N rejoined' at two stages")
 def test_a_restarted_agent_is_rejoined_once(tmp_path: Path) -> None:
     faults = [{"kind": "crash", "agent": 1, "from_stage": 2, "until_stage": 3}]
     run = MissionRun(lattice_files(tmp_path, 4, stages=6, seed=2), stages=6, deadline_s=DEADLINE_S, faults=faults,
