@@ -7,6 +7,7 @@ trajectory, message counts from what the agents' transports sent and their handl
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -350,12 +351,13 @@ def run_instrumented(case: Case, *, mission: str = "memory", budget_s: float = 1
     link = RecordingLinkModel(n, case.comm_range, "lateral", schedule, case.seed)
     net = MemoryNetwork(mission, latency=latency_s, link=link)
     log = RadioLog()
+    incarnations = itertools.count(1)
 
     def start_agent(i: int, synced: bool = True) -> AgentRunner:
         world = LatticeWorld(spec, LatticeSensor(case.field, 0, spec))
         proto = AgentProtocol(index=i, n_agents=n, algorithm=case.algorithm, world=world,
                               position=np.array([float(pos[i])]), mission=mission, synced=synced)
-        runner = AgentRunner(proto)
+        runner = AgentRunner(proto, pid=next(incarnations))  # each (re)start is a new process
         peer: PeerHandler = runner.peer
         runner.bind(CountingTransport(net.attach(Node.agent(i), _counting_handler(i, runner.handle, log), peer),
                                       log))
