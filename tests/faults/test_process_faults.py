@@ -108,5 +108,8 @@ def test_a_restarted_agent_is_rejoined_once(tmp_path: Path) -> None:
         report = run.wait(timeout_s=120)
     finally:
         run.cleanup()
-    rejoined = [e for e in report["faults"]["coordinator"] if e["event"] == "agent 1 rejoined"]
+    # Rejoins after the crash only: under load an agent's token-triggered Hello can also arrive
+    # just after stage 0 started, which the coordinator answers with a rejoin before stage 1.
+    rejoined = [e for e in report["faults"]["coordinator"]
+                if e["event"] == "agent 1 rejoined" and e["stage"] >= faults[0]["from_stage"]]
     assert [e["stage"] for e in rejoined] == [3], report["faults"]["coordinator"]
