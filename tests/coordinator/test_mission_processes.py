@@ -140,11 +140,20 @@ def _independent_returns(scenario: Scenario, trajectory: np.ndarray) -> list[flo
     return out
 
 
-def _counts(tree: Any) -> list[int]:
-    """Every integer in a nested mapping of counters (e.g. ``rejected``)."""
-    if isinstance(tree, dict):
-        return [c for v in tree.values() for c in _counts(v)]
-    return [tree] if isinstance(tree, int) else []
+#: Agent protocol counters that fault-free missions produce normally: a message or an ack
+#: arriving after its stage moved on, and the duplicates a retransmission causes.
+BENIGN = {"protocol:stale", "protocol:stale_ack", "protocol:duplicate", "protocol:duplicate_ack"}
+
+
+def _refusals(rejected: dict[str, Any], path: str = "") -> dict[str, int]:
+    """Every positive refusal count of ``rejected`` (nested by process kind) but the benign."""
+    out = {}
+    for key, value in rejected.items():
+        if isinstance(value, dict):
+            out.update(_refusals(value, f"{path}{key}/"))
+        elif value and key not in BENIGN:
+            out[f"{path}{key}"] = value
+    return out
 
 
 def _kinds_per_stage(report: dict[str, Any]) -> dict[str, dict[str, int]] | None:
@@ -219,7 +228,7 @@ def test_mission_matches_centralised(tag: str, name: str, algorithm: str) -> Non
     assert report["stage_returns"] == _independent_returns(scenario, traj)
     assert report["contingency_stages"] == {}
     assert report["missing_commits"] == {}
-    assert not any(_counts(report["rejected"])), report["rejected"]
+    assert _refusals(report["rejected"]) == {}, report["rejected"]
     lat = report["stage_latency_s"]
     assert len(lat) == stages and all(x is not None and x > 0 for x in lat)
     assert len(report["processes"]["agents"]) == n
@@ -262,7 +271,7 @@ def test_short_comm_range_drops_and_finishes(tag: str, algorithm: str) -> None:
     assert msgs["per_stage"][0]["dropped_range"] > 0
     assert len(report["trajectory"]) == stages + 1
     assert len(report["stage_latency_s"]) == stages
-    assert not any(_counts(report["rejected"])), report["rejected"]
+    assert _refusals(report["rejected"]) == {}, report["rejected"]
 
 
 # --------------------------------------------------------------------------- bad input
