@@ -41,6 +41,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes (dies with its parent)")
+    p.add_argument("--stages", type=int, metavar="K",
+                   help="the mission's stage count, when it overrides the scenario's (a random field extends with it)")
     p.add_argument("--rejoin", action="store_true",
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
@@ -77,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     from netsim.zenoh_transport import ZenohTransport
 
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario, stages=args.stages)
         world, n, position = _own_world(scenario, args.index)
         key = load_key(args.key_file)
     except (CoordinatorError, NetsimError) as exc:
@@ -91,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     seen_coordinator = threading.Event()
 
     def on_peer(role: str, ident: int, alive: bool) -> None:
-        if role == "coordinator":
+        # Only the mission's coordinator (id 0) counts: a fault tool or monitor connecting
+        # as another coordinator node must neither re-announce us nor end the mission.
+        if role == "coordinator" and ident == 0:
             if alive:
                 seen_coordinator.set()
                 runner.hello()  # a coordinator that started after us missed the first Hello

@@ -37,9 +37,13 @@ from .rounds import Send
 __all__ = ["AgentRunner", "RADIO_KINDS"]
 
 #: Kinds an agent accepts on its radio inbox.
-#: Protocol counters that count refused input (reported with each commit).
-REPORTED_PROTOCOL_COUNTERS = ("not_neighbour", "wrong_mission", "duplicate", "stale", "stale_ack", "duplicate_ack",
-                              "buffer_full", "bad_contingency", "bad_rejoin", "stale_stage_start", "stale_attempt")
+#: Protocol counters of refused input (reported with each commit, under ``rejected``).
+REJECTING_PROTOCOL_COUNTERS = ("not_neighbour", "wrong_mission", "buffer_full", "bad_contingency", "bad_rejoin")
+#: Protocol housekeeping that is normal on a lossy radio (reported apart: retransmitted
+#: copies, acks of what was already acknowledged, a stage that moved on).
+HOUSEKEEPING_COUNTERS = ("duplicate", "stale", "stale_ack", "duplicate_ack", "stale_stage_start", "stale_attempt",
+                         "retransmit", "held_future", "late")
+REPORTED_PROTOCOL_COUNTERS = REJECTING_PROTOCOL_COUNTERS + HOUSEKEEPING_COUNTERS
 
 #: Stages from here on are refused: the stage after them must still be encodable.
 MAX_STAGE = MAX_SEQ - 1

@@ -113,17 +113,34 @@ class MissionReport:
 
     def rejected(self) -> dict[str, Any]:
         """Messages refused by reason: by the netsim, the agents and the coordinator."""
-        from agent.runner import REPORTED_PROTOCOL_COUNTERS
+        from agent.runner import HOUSEKEEPING_COUNTERS
 
         agents: dict[str, int] = {}
+        for reason, count in self._agent_counts().items():
+            if reason.removeprefix("protocol:") not in HOUSEKEEPING_COUNTERS:
+                agents[reason] = count
+        return {"netsim": dict(self.netsim.get("rejected", {})), "agents": agents,
+                "coordinator": dict(self.coordinator_rejected)}
+
+    def _agent_counts(self) -> dict[str, int]:
+        """Every agent's refusal and housekeeping counts, summed over the team."""
+        from agent.runner import REPORTED_PROTOCOL_COUNTERS
+
+        out: dict[str, int] = {}
         for a in self.agents:
             for reason, count in a.get("rejected", {}).items():
-                agents[reason] = agents.get(reason, 0) + int(count)
+                out[reason] = out.get(reason, 0) + int(count)
             for reason in REPORTED_PROTOCOL_COUNTERS:
                 if a.get("counters", {}).get(reason):
-                    agents[f"protocol:{reason}"] = agents.get(f"protocol:{reason}", 0) + int(a["counters"][reason])
-        return {"netsim": dict(self.netsim.get("rejected", {})), "agents": dict(sorted(agents.items())),
-                "coordinator": dict(self.coordinator_rejected)}
+                    out[f"protocol:{reason}"] = out.get(f"protocol:{reason}", 0) + int(a["counters"][reason])
+        return dict(sorted(out.items()))
+
+    def housekeeping(self) -> dict[str, int]:
+        """Normal protocol bookkeeping over a lossy radio: duplicates, stale copies, retransmissions."""
+        from agent.runner import HOUSEKEEPING_COUNTERS
+
+        return {k.removeprefix("protocol:"): v for k, v in self._agent_counts().items()
+                if k.removeprefix("protocol:") in HOUSEKEEPING_COUNTERS}
 
     def faults(self) -> dict[str, Any]:
         """Every fault applied (netsim log), with its effect counts, and the coordinator's crash events."""
@@ -172,6 +189,7 @@ class MissionReport:
             "comparison": self.comparison(),
             "messages_by_kind": self.netsim.get("kinds", {}),
             "rejected": self.rejected(),
+            "protocol": self.housekeeping(),
             "processes": self.processes,
             "transport": self.transport,
             "mission": self.mission,
@@ -353,7 +371,8 @@ def _run_zenoh(
     initial_pids: list[int] = []
 
     def agent_args(i: int) -> list[str]:
-        return ["--id", str(i), "--connect", endpoint, "--mission", name, str(scenario.path)]
+        return ["--id", str(i), "--connect", endpoint, "--mission", name, "--stages", str(n_stages),
+                str(scenario.path)]
 
     t0 = time.monotonic()
     with Processes(env=env) as procs:

@@ -192,9 +192,6 @@ def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: P
                for e in faults["coordinator"]), faults["coordinator"]
 
 
-@pytest.mark.xfail(strict=True, reason="agent/main.py: every agent treats any coordinator liveliness token as its "
-                                       "coordinator: a second coordinator node (e.g. Node.coordinator(1)) joining "
-                                       "makes all agents re-Hello (and be rejoined), leaving makes all agents stop")
 def test_a_second_coordinator_node_does_not_disturb_the_agents(tmp_path: Path, private_registry: Path) -> None:
     """Minimal reproducer: connect a ZenohTransport as Node.coordinator(1) for a moment, mid-mission."""
     from netsim.transport import Node
