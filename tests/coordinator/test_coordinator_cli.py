@@ -177,17 +177,20 @@ def test_simulate_random_example(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_demo_runs(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = run(capsys, "demo")
+    code, out, err = run(capsys, "demo", "--central-only")
     assert code == 0 and err == ""
     for alg in DEMO_ALGORITHMS:
         assert alg in out
     assert "brute-force" not in out and "optimal-naive" not in out
     assert "7 UAVs" in out and "vs optimal" in out and "100.0 %" in out
+    # The distributed part (one process per UAV over Zenoh), on a few stages.
     code, out, _ = run(capsys, "demo", "--stages", "3", "--json")
     d = json.loads(out)
     assert [r["algorithm"] for r in d["runs"]] == list(DEMO_ALGORITHMS)
     opt = d["runs"][0]["team_return"]
     assert all(r["team_return"] <= opt for r in d["runs"]) and all(r["stages"] == 3 for r in d["runs"])
+    assert sorted(d["missions"]) == sorted(DEMO_ALGORITHMS)
+    assert all(m["matches_centralised"] and m["stages"] == 3 for m in d["missions"].values())
 
 
 # --- bad input ----------------------------------------------------------------------------

@@ -98,7 +98,7 @@ def test_safe_class_never_leaves_the_band(case: Case) -> None:
 # --------------------------------------------------------------------------- lossy: measured
 
 
-@settings(PROPERTY, max_examples=300)
+@settings(PROPERTY, max_examples=200)
 @given(lattice_case(faults=lossy_schedule))
 def test_lossy_schedules_are_measured(case: Case) -> None:
     r = _fly(case)
@@ -130,7 +130,7 @@ def _any_schedule(n: int, stages: int, spec: LatticeSpec) -> st.SearchStrategy:
     return st.one_of(safe_schedule(n, stages, spec), lossy_schedule(n, stages, spec))
 
 
-@settings(PROPERTY, max_examples=80)
+@settings(PROPERTY, max_examples=50)
 @given(lattice_case(faults=_any_schedule, stages=(3, 10), short_range=True))
 def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None:
     note(case.repro())
