@@ -30,7 +30,7 @@ from .crashes import CrashPlan
 from .launcher import Child, LaunchError, Processes
 from .memory_mission import run_lattice_memory_mission
 from .scenario import Scenario
-from .simulate import SimulationResult, collected_returns, simulate
+from .simulate import SimulationResult, collected_returns, simulate, sum_in_order
 from .stage_clock import StageClock, StageRecord
 
 __all__ = ["MissionReport", "run_mission", "MESSAGE_COUNTERS", "PROTOCOL_ALGORITHMS"]
@@ -66,10 +66,7 @@ class MissionReport:
 
     @property
     def team_return(self) -> float:
-        total = 0.0
-        for r in self.stage_returns:
-            total = total + r
-        return total
+        return sum_in_order(self.stage_returns)
 
     @property
     def first_divergence(self) -> int | None:

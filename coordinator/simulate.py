@@ -13,7 +13,7 @@ stage by stage, matching the planners' convention (exact anyway on quantised fie
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -101,10 +101,7 @@ class SimulationResult:
     @property
     def team_return(self) -> float:
         """Sum of :attr:`stage_returns`, in stage order."""
-        total = 0.0
-        for r in self.stage_returns:
-            total = total + r
-        return total
+        return sum_in_order(self.stage_returns)
 
     @property
     def n_fallbacks(self) -> int:
@@ -122,6 +119,14 @@ class SimulationResult:
             "plan_time_s": list(self.plan_time_s),
             "fallbacks": list(self.fallbacks),
         }
+
+
+def sum_in_order(values: Sequence[float]) -> float:
+    """``((v_0 + v_1) + v_2) + ...``: the accumulation order every report uses."""
+    total = 0.0
+    for v in values:
+        total = total + float(v)
+    return total
 
 
 def collected_returns(field: LatticeField, trajectory: np.ndarray) -> tuple[float, ...]:
