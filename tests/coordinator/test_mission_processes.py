@@ -9,9 +9,9 @@ failing test left behind.
 Fault-free missions run with a long ``--deadline`` (the retransmission interval is 1 % of it),
 so no message is retransmitted and the radio counts are exact: each stage must send what the
 identical protocol code sends on the in-memory network, which is at least the documented
-beacons and planning messages, each acknowledged. The report has no per-kind counts (the
-netsim's ``kinds``); when it gets them as ``messages.kinds`` the planning counts
-(2(N-1) chain messages, 3(N-1) best-leader messages) are checked exactly.
+beacons and planning messages, each acknowledged; and the netsim's per-kind counts
+(``messages_by_kind``) must show exactly the documented planning messages per stage:
+2(N-1) for the chain protocols, 3(N-1) for best leader.
 """
 
 from __future__ import annotations
@@ -156,9 +156,10 @@ def _refusals(rejected: dict[str, Any], path: str = "") -> dict[str, int]:
     return out
 
 
-def _kinds_per_stage(report: dict[str, Any]) -> dict[str, dict[str, int]] | None:
-    kinds = report["messages"].get("kinds")
-    return None if kinds is None else kinds["per_stage"]
+def _kinds_per_stage(report: dict[str, Any]) -> dict[str, dict[str, int]]:
+    kinds = report["messages_by_kind"]
+    assert set(kinds) >= {"totals", "per_stage"}, kinds
+    return kinds["per_stage"]
 
 
 def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str, n: int) -> None:
@@ -184,10 +185,12 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
     for c in ("sent", "delivered", "dropped_range", "dropped_fault", "bytes"):
         assert totals[c] == sum(s[c] for s in per), c
     by_kind = _kinds_per_stage(report)
-    if by_kind is not None:
-        for k in range(stages):
-            got = by_kind.get(str(k), {})
-            assert sum(got.get(kind, 0) for kind in kinds) == planning, (k, got)
+    for k in range(stages):
+        got = by_kind.get(str(k), {})
+        for kind in kinds:  # every planning kind is used, and no copy was retransmitted
+            assert got.get(kind, 0) > 0, (k, kind, got)
+        assert sum(got.get(kind, 0) for kind in kinds) == planning, (k, got)
+        assert got.get("beacon", 0) == 2 * (n - 1), (k, got)
 
 
 def _memory_report(scenario: Scenario, algorithm: str) -> dict[str, Any]:
