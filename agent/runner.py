@@ -181,10 +181,17 @@ class AgentRunner:
         except (MessageError, TransportError):
             self.rejected["publish_failed"] += 1
 
+    @staticmethod
+    def _urgency(o: object) -> int:
+        """Planning messages first (a neighbour waits on them), then the commit, then acks."""
+        if isinstance(o, Send):
+            return 2 if o.message.KIND == "ack" else 0
+        return 1
+
     def _emit(self, outputs: list, now: float) -> None:
         assert self.transport is not None
         p = self.protocol
-        for o in outputs:
+        for o in sorted(outputs, key=self._urgency):
             if isinstance(o, Send):
                 try:
                     self.transport.send_radio(o.recipient, encode(o.message, self.key))

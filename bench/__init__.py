@@ -19,5 +19,6 @@ __all__ = ["BENCHMARKS"]
 BENCHMARKS: dict[str, str] = {
     "planners": "bench.planners",
     "plane": "bench.plane",
+    "distributed": "bench.distributed",
     "faults": "bench.faults",
 }

@@ -32,6 +32,7 @@ import heapq
 import itertools
 import json
 import math
+import os
 import queue
 import signal
 import sys
@@ -270,7 +271,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.watch_stdin:
             def watch() -> None:
                 try:
-                    while sys.stdin.buffer.read(4096):
+                    # os.read: a daemon thread blocked in the buffered reader holds its
+                    # lock at interpreter exit and the process aborts (SIGABRT).
+                    while os.read(sys.stdin.fileno(), 4096):
                         pass
                 finally:
                     stop.set()

@@ -30,8 +30,6 @@ from _security_procs import ROOT, HandMission, write_key
 EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
 
 
-@pytest.mark.xfail(strict=True, reason="relay --watch-stdin: SIGTERM with stdin open aborts "
-                   "(exit -6) at interpreter shutdown; read stdin with os.read")
 def test_relay_exits_0_on_sigterm_with_watch_stdin() -> None:
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     p = subprocess.Popen([sys.executable, "-m", "netsim.relay", "--listen", ep, "--mission", "hyg",
