@@ -23,6 +23,8 @@ import numpy as np
 from netsim.errors import NetsimError
 from netsim.messages import load_key
 from netsim.transport import Node
+from planners import ProblemError
+from planners.lattice import load_spacing_pairs
 
 from .protocol import AgentProtocol
 from .runner import AgentRunner
@@ -43,6 +45,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes (dies with its parent)")
     p.add_argument("--stages", type=int, metavar="K",
                    help="the mission's stage count, when it overrides the scenario's (a random field extends with it)")
+    p.add_argument("--pair-cache", metavar="DIR",
+                   help="load the lattice's feasible path pairs from here (written by the coordinator)")
     p.add_argument("--rejoin", action="store_true",
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
@@ -82,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario, stages=args.stages)
         world, n, position = _own_world(scenario, args.index)
         key = load_key(args.key_file)
-    except (CoordinatorError, NetsimError) as exc:
+        if args.pair_cache and scenario.world == "lattice":
+            load_spacing_pairs(scenario.spec, args.pair_cache)
+    except (CoordinatorError, NetsimError, ProblemError, OSError, ValueError) as exc:
         print(f"coopsearch agent: error: {exc}", file=sys.stderr)
         return 2
     proto = AgentProtocol(

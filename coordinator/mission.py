@@ -9,7 +9,10 @@ compares the two stage by stage. :class:`MissionReport` carries every figure the
 
 from __future__ import annotations
 
+import atexit
 import secrets
+import shutil
+import tempfile
 import time
 from pathlib import Path
 from dataclasses import dataclass, field
@@ -22,6 +25,7 @@ from netsim.faults import FaultSchedule
 from netsim.messages import load_key
 from netsim.transport import Node
 from planners import LatticeSpec
+from planners.lattice import save_spacing_pairs
 
 from .errors import CoordinatorError, ScenarioError
 from .analysis import plan_differences, segments, violations
@@ -367,8 +371,16 @@ def _run_zenoh(
     restarted: list[int] = []
     initial_pids: list[int] = []
 
+    pair_dir: str | None = None
+    if spawn and geometry.metric == "lateral":
+        # Build the feasible path pairs once; every agent loads them instead of building.
+        pair_dir = tempfile.mkdtemp(prefix="coopsearch-pairs-")
+        atexit.register(shutil.rmtree, pair_dir, True)  # also when the mission fails
+        save_spacing_pairs(scenario.spec, pair_dir)
+
     def agent_args(i: int) -> list[str]:
-        return ["--id", str(i), "--connect", endpoint, "--mission", name, "--stages", str(n_stages),
+        extra = ["--pair-cache", pair_dir] if pair_dir else []
+        return ["--id", str(i), "--connect", endpoint, "--mission", name, "--stages", str(n_stages), *extra,
                 str(scenario.path)]
 
     t0 = time.monotonic()
@@ -441,6 +453,8 @@ def _run_zenoh(
             finally:
                 registry.unregister(name)
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
+    if pair_dir is not None:
+        shutil.rmtree(pair_dir, ignore_errors=True)
     processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
                  "endpoint": endpoint,
                  "_agent_rejected": [clock.agent_rejected.get(i, {}) for i in range(n)],

@@ -25,6 +25,7 @@ prefixes: cost proportional to the output) and cached (:func:`spacing_pairs`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import os
 from functools import lru_cache
 
 import numpy as np
@@ -43,6 +44,9 @@ __all__ = [
     "lattice_candidates",
     "spacing_pairs",
     "lattice_problem",
+    "band_spacings",
+    "save_spacing_pairs",
+    "load_spacing_pairs",
     "check_positions",
     "lattice_team_return",
 ]
@@ -243,13 +247,67 @@ def spacing_pairs(spec: LatticeSpec, spacing: int) -> PairSet:
     per step instead of ``O(L |U|^{2L})`` for checking every pair. The returns play no
     part, so the result is reused at every stage and for every link of that spacing.
     """
-    return _spacing_pairs_cached(
-        tuple(int(u) for u in spec.controls),
-        int(spec.lookahead),
-        float(spec.min_separation),
-        float(spec.max_separation),
-        int(spacing),
-    )
+    key = _pairs_key(spec, spacing)
+    loaded = _PRELOADED.get(key)
+    return loaded if loaded is not None else _spacing_pairs_cached(*key)
+
+
+def _pairs_key(spec: LatticeSpec, spacing: int) -> tuple:
+    return (tuple(int(u) for u in spec.controls), int(spec.lookahead), float(spec.min_separation),
+            float(spec.max_separation), int(spacing))
+
+
+#: Pair sets loaded from files (:func:`load_spacing_pairs`), consulted before building.
+_PRELOADED: dict[tuple, PairSet] = {}
+
+
+def band_spacings(spec: LatticeSpec) -> list[int]:
+    """Every integer spacing strictly inside the band (the links a team can have)."""
+    lo = int(np.floor(spec.min_separation)) + 1
+    return [d for d in range(lo, int(np.ceil(spec.max_separation))) if spec.min_separation < d < spec.max_separation]
+
+
+def save_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> list[str]:
+    """Build the pair sets of every band spacing and write them as ``.npz`` files.
+
+    A mission's coordinator does this once, so that its agents map the sets instead of
+    each building them (a tenth of a second each at L = 5, more beyond) — see
+    :func:`load_spacing_pairs`. Returns the files written.
+    """
+    out = []
+    for d in band_spacings(spec):
+        ps = spacing_pairs(spec, d)
+        path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
+        np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr, pred=ps.pred, succ=ps.succ)
+        out.append(path)
+    return out
+
+
+def load_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> int:
+    """Load the pair sets :func:`save_spacing_pairs` wrote for this ``spec``; returns how many.
+
+    Files made for another spec are ignored; arrays are checked for shape and range, so a
+    corrupt file cannot hand out wrong pairs silently (it raises :class:`ProblemError`).
+    """
+    n_paths = spec.n_paths
+    loaded = 0
+    for d in band_spacings(spec):
+        path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
+        if not os.path.exists(path):
+            continue
+        key = _pairs_key(spec, d)
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != repr(key):
+                continue
+            indptr, pred, succ = f["indptr"].astype(np.int64), f["pred"].astype(np.intp), f["succ"].astype(np.intp)
+        ok = (indptr.shape == (n_paths + 1,) and indptr[0] == 0 and indptr[-1] == pred.shape[0] == succ.shape[0]
+              and np.all(np.diff(indptr) >= 0) and (pred.size == 0 or (pred.min() >= 0 and pred.max() < n_paths))
+              and np.array_equal(succ, np.repeat(np.arange(n_paths), np.diff(indptr))))
+        if not ok:
+            raise ProblemError(f"{path}: not a valid pair set for this lattice")
+        _PRELOADED[key] = PairSet(n_paths, n_paths, indptr, pred, succ)
+        loaded += 1
+    return loaded
 
 
 def lattice_team_return(window: FieldWindow, paths: np.ndarray) -> float:
