@@ -449,6 +449,12 @@ def _run_zenoh(
                 limit = n_stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
                 if not tr.run(until=lambda: clock.done, timeout=limit):
                     raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
+                if spawn:
+                    # The last stage's acks and updates are still in flight after Shutdown:
+                    # count them too, once the agents have left (their tokens are gone).
+                    t_end = time.monotonic() + 3.0
+                    while time.monotonic() < t_end and tr.peers("agent", timeout=0.5):
+                        time.sleep(0.02)
                 netsim = tr.query_stats()
             finally:
                 registry.unregister(name)

@@ -249,6 +249,8 @@ def spacing_pairs(spec: LatticeSpec, spacing: int) -> PairSet:
     """
     key = _pairs_key(spec, spacing)
     loaded = _PRELOADED.get(key)
+    if loaded is None and key[:4] in _PAIR_DIRS:
+        loaded = _load_one(spec, int(spacing), _PAIR_DIRS[key[:4]])
     return loaded if loaded is not None else _spacing_pairs_cached(*key)
 
 
@@ -284,30 +286,41 @@ def save_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> 
 
 
 def load_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> int:
-    """Load the pair sets :func:`save_spacing_pairs` wrote for this ``spec``; returns how many.
+    """Use the pair sets :func:`save_spacing_pairs` wrote for this ``spec``.
 
-    Files made for another spec are ignored; arrays are checked for shape and range, so a
-    corrupt file cannot hand out wrong pairs silently (it raises :class:`ProblemError`).
+    Each file is read when its spacing is first needed (an agent running a protocol
+    that never uses the full enumeration loads nothing). Files made for another spec are
+    ignored; arrays are checked for shape and range, so a corrupt file cannot hand out
+    wrong pairs silently (it raises :class:`ProblemError`). Returns how many files there are.
     """
+    _PAIR_DIRS[_pairs_key(spec, 0)[:4]] = os.fspath(directory)
+    return sum(os.path.exists(os.path.join(os.fspath(directory), f"pairs_{d}.npz")) for d in band_spacings(spec))
+
+
+#: Directories of saved pair sets, by spec (see :func:`load_spacing_pairs`).
+_PAIR_DIRS: dict[tuple, str] = {}
+
+
+def _load_one(spec: LatticeSpec, d: int, directory: str) -> PairSet | None:
     n_paths = spec.n_paths
-    loaded = 0
-    for d in band_spacings(spec):
-        path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
-        if not os.path.exists(path):
-            continue
-        key = _pairs_key(spec, d)
-        with np.load(path, allow_pickle=False) as f:
-            if str(f["key"]) != repr(key):
-                continue
-            indptr, pred, succ = f["indptr"].astype(np.int64), f["pred"].astype(np.intp), f["succ"].astype(np.intp)
-        ok = (indptr.shape == (n_paths + 1,) and indptr[0] == 0 and indptr[-1] == pred.shape[0] == succ.shape[0]
-              and np.all(np.diff(indptr) >= 0) and (pred.size == 0 or (pred.min() >= 0 and pred.max() < n_paths))
-              and np.array_equal(succ, np.repeat(np.arange(n_paths), np.diff(indptr))))
-        if not ok:
-            raise ProblemError(f"{path}: not a valid pair set for this lattice")
-        _PRELOADED[key] = PairSet(n_paths, n_paths, indptr, pred, succ)
-        loaded += 1
-    return loaded
+    path = os.path.join(directory, f"pairs_{d}.npz")
+    key = _pairs_key(spec, d)
+    if not os.path.exists(path):
+        return None
+    with np.load(path, allow_pickle=False) as f:
+        if str(f["key"]) != repr(key):
+            return None
+        indptr, pred, succ = f["indptr"].astype(np.int64), f["pred"].astype(np.intp), f["succ"].astype(np.intp)
+    ok = (indptr.shape == (n_paths + 1,) and indptr[0] == 0 and indptr[-1] == pred.shape[0] == succ.shape[0]
+          and np.all(np.diff(indptr) >= 0) and (pred.size == 0 or (pred.min() >= 0 and pred.max() < n_paths))
+          and np.array_equal(succ, np.repeat(np.arange(n_paths), np.diff(indptr)))
+          # predecessors ascending within each successor's row, as PairSet promises
+          and bool(np.all((np.diff(pred) > 0) | (np.diff(succ) != 0))))
+    if not ok:
+        raise ProblemError(f"{path}: not a valid pair set for this lattice")
+    ps = PairSet(n_paths, n_paths, indptr, pred, succ)
+    _PRELOADED[key] = ps
+    return ps
 
 
 def lattice_team_return(window: FieldWindow, paths: np.ndarray) -> float:
