@@ -108,7 +108,9 @@ class AgentRunner:
         """Announce this agent to the coordinator (with its position as telemetry)."""
         p = self.protocol
         self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=self.pid))
-        self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=0, position=p.position))
+        # The position belongs to the next stage once the current one is committed.
+        stage = max(0, p.stage + 1 if p.committed else p.stage)
+        self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=stage, position=p.position))
 
     # -- inbound -----------------------------------------------------------------------
 
