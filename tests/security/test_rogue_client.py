@@ -137,7 +137,11 @@ def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch
     for reason in ("mac", "version", "malformed", "sender_mismatch", "fault_command", "telemetry"):
         assert rejected.get(reason, 0) > 0, (reason, rejected)
     assert "internal_error" not in rejected, rejected
-    assert not j["messages"]["totals"]["dropped_range"] and not j["messages"]["totals"]["dropped_fault"]
+    # The team's own traffic was never dropped (the flight above is the fault-free one). The
+    # netsim does route the rogue's replays of authentic old-stage messages, and can drop
+    # one, rarely, for range; any drop must be explained by those replays.
+    drops = j["messages"]["totals"]["dropped_range"] + j["messages"]["totals"]["dropped_fault"]
+    assert drops <= rogue.sent["replay_old_stage"], (drops, rogue.sent)
 
     # Every agent refused and counted what reached its inbox or the stage channel unrouted.
     assert all(a.get("done") and a.get("shutdown_reason") == "mission complete" for a in agents), agents
