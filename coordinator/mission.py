@@ -440,8 +440,13 @@ def _run_zenoh(
             except NetsimError as exc:
                 dead = "; ".join(f"{c.name}: {' '.join(c.stderr_tail[-2:])}" for c in procs.failed())
                 raise LaunchError(f"agents did not come up within {ready_timeout_s:.0f} s{': ' + dead if dead else ''}") from exc
-            # Agents publish their start positions on connecting; give them one round trip.
-            tr.poll(0.05)
+            # Every agent says Hello on seeing our token (its first, on start, may have gone
+            # before we subscribed). Start only once all have: a Hello that arrives after
+            # stage 0 began would read as a restarted process and be rejoined.
+            if not tr.run(until=lambda: len(clock.hellos) == n, timeout=ready_timeout_s):
+                silent = sorted(set(range(n)) - set(clock.hellos))
+                raise LaunchError(f"agents {silent} did not say Hello within {ready_timeout_s:.0f} s")
+            tr.poll(0.05)  # their start positions (telemetry) reach the netsim on the same path
             startup = time.monotonic() - t0
             registry.register(name, endpoint, key)  # for `coopsearch fault MISSION ...`
             try:

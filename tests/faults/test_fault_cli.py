@@ -183,13 +183,10 @@ def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: P
         want = [1] if s1 <= k < s1 + 3 else [3] if s1 + 5 <= k < s1 + 7 else []
         assert cuts == want, (k, seg)
     assert report["violations"] == []
-    # The command itself disturbs nobody: no agent missed a commit or was rejoined. (Under load an
-    # agent's second Hello -- the one it says on seeing the coordinator's token -- can arrive
-    # after stage 0 started; the coordinator then rejoins it before stage 1. That startup race is
-    # the mission's, not this command's, which declares no liveliness token.)
+    # The command itself disturbs nobody: no agent missed a commit or was rejoined (the mission
+    # starts only once every agent has said Hello, so no startup Hello can read as a restart).
     assert report["missing_commits"] == {}
-    assert all(re.fullmatch(r"agent \d+ rejoined", e["event"]) and e["stage"] <= 1
-               for e in faults["coordinator"]), faults["coordinator"]
+    assert faults["coordinator"] == [], faults["coordinator"]
 
 
 def test_a_second_coordinator_node_does_not_disturb_the_agents(tmp_path: Path, private_registry: Path) -> None:
