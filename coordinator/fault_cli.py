@@ -233,11 +233,12 @@ class _FaultBus:
     which the relay accepts from any signed sender.
     """
 
-    def __init__(self, mission: str, endpoint: str, timeout_s: float) -> None:
+    def __init__(self, mission: str, endpoint: str, timeout_s: float, key: bytes | None = None) -> None:
         from netsim import keys
         from netsim.zenoh_transport import client_config, open_session
 
         self.mission = keys.validate_mission(mission)
+        self.key = key  # the statistics are accepted only if the netsim signed them with it
         self._session = open_session(client_config(endpoint), timeout_s)
         self._pub = self._session.declare_publisher(keys.netsim_fault(mission))
 
@@ -249,7 +250,7 @@ class _FaultBus:
         """The netsim's statistics (:func:`netsim.zenoh_transport.query_stats`)."""
         from netsim.zenoh_transport import query_stats
 
-        return query_stats(self._session, self.mission, timeout)
+        return query_stats(self._session, self.mission, timeout, self.key)
 
     def __enter__(self) -> _FaultBus:
         return self
@@ -296,7 +297,7 @@ def _run_fault(args: argparse.Namespace) -> int:
     entry = registry.lookup(args.mission)  # CoordinatorError (exit 1) if not running
     key = bytes.fromhex(entry["key"]) if entry.get("key") else None
     try:
-        bus = _FaultBus(args.mission, entry["endpoint"], args.timeout)
+        bus = _FaultBus(args.mission, entry["endpoint"], args.timeout, key)
     except NetsimError as exc:
         raise CoordinatorError(f"cannot reach mission {args.mission!r} at {entry['endpoint']}: {exc}") from exc
     with bus:

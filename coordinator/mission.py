@@ -460,7 +460,7 @@ def _run_zenoh(
                     t_end = time.monotonic() + 3.0
                     while time.monotonic() < t_end and tr.peers("agent", timeout=0.5):
                         time.sleep(0.02)
-                netsim = tr.query_stats()
+                netsim = tr.query_stats(key=key)
             finally:
                 registry.unregister(name)
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]

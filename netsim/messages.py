@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import os
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar, Mapping, NamedTuple
@@ -50,6 +51,8 @@ __all__ = [
     "Array",
     "MAX_AGENT",
     "MAC_BYTES",
+    "seal_stats",
+    "open_stats",
     "COORDINATOR",
     "NETSIM",
     "BROADCAST",
@@ -822,6 +825,66 @@ def verify(data: bytes, key: bytes) -> bool:
         return False
     canonical = bytes(data[:-MAC_BYTES - 2]) + _NIL
     return hmac.compare_digest(_mac(bytes(key), canonical), bytes(data[-MAC_BYTES:]))
+
+
+#: Domain separation of the statistics MAC from message MACs (same mission key).
+_STATS_CONTEXT = b"coopsearch/netsim-stats/v1\0"
+
+
+def seal_stats(stats: Mapping[str, Any], mission: str, key: bytes | None) -> bytes:
+    """The netsim's reply to ``netsim/stats``: the JSON, signed when there is a mission key.
+
+    Signed form: ``{"body": "<stats JSON>", "mac": "<hex HMAC-SHA256>"}``, the MAC over a
+    context string, the mission name and the body, so a reply of one mission cannot be
+    replayed as another's nor confused with a message MAC. Unsigned: the stats JSON itself.
+    """
+    body = json.dumps(stats)
+    if not key:
+        return body.encode()
+    mac = _mac(bytes(key), _STATS_CONTEXT + mission.encode() + b"\0" + body.encode())
+    return json.dumps({"body": body, "mac": mac.hex()}).encode()
+
+
+def open_stats(payload: bytes, mission: str, key: bytes | None) -> dict[str, Any]:
+    """The statistics in a :func:`seal_stats` reply; with ``key``, only if its MAC verifies.
+
+    Raises
+    ------
+    MessageError
+        If the reply is not JSON, or (with ``key``) not signed with it for ``mission``
+        (reason ``"bad_mac"``).
+    """
+    try:
+        outer = json.loads(payload)
+    except ValueError as exc:
+        raise MessageError(f"stats reply is not JSON: {exc}", "malformed") from exc
+    if not key:  # nothing to check against: take the body as it comes (signed or not)
+        if isinstance(outer, dict) and set(outer) == {"body", "mac"} and isinstance(outer["body"], str):
+            outer = _json_object(outer["body"])
+        if not isinstance(outer, dict):
+            raise MessageError("stats reply is not a JSON object", "malformed")
+        return outer
+    if not (isinstance(outer, dict) and isinstance(outer.get("body"), str) and isinstance(outer.get("mac"), str)):
+        raise MessageError("stats reply is not signed", "bad_mac")
+    body = outer["body"]
+    want = _mac(bytes(key), _STATS_CONTEXT + mission.encode() + b"\0" + body.encode())
+    try:
+        got = bytes.fromhex(outer["mac"])
+    except ValueError:
+        got = b""
+    if not hmac.compare_digest(want, got):
+        raise MessageError("stats reply: MAC does not verify", "bad_mac")
+    stats = _json_object(body)
+    if not isinstance(stats, dict):
+        raise MessageError("stats reply is not a JSON object", "malformed")
+    return stats
+
+
+def _json_object(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError as exc:
+        raise MessageError(f"stats reply is not JSON: {exc}", "malformed") from exc
 
 
 def load_key(path: str | os.PathLike[str] | None = None,

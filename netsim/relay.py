@@ -46,7 +46,7 @@ from . import keys
 from .errors import NetsimError
 from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
-from .messages import load_key
+from .messages import load_key, seal_stats
 from .transport import NetsimCore
 from .zenoh_transport import open_session, router_config
 
@@ -123,7 +123,7 @@ class Relay:
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:
-            query.reply(query.key_expr, json.dumps(self.stats()).encode())
+            query.reply(query.key_expr, seal_stats(self.stats(), self.core.mission, self.core.key))
         except zenoh.ZError as exc:  # the querier went away: nothing to answer
             print(f"netsim: stats reply failed: {exc}", file=sys.stderr)
 

@@ -30,7 +30,8 @@ from typing import Any, Callable, Iterable, Mapping
 import zenoh
 
 from . import keys
-from .errors import NetsimError, TransportError
+from .errors import MessageError, NetsimError, TransportError
+from .messages import open_stats
 from .transport import (RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish,
                         check_radio)
 
@@ -379,9 +380,9 @@ class ZenohTransport:
                 raise TransportError(f"peers not alive after {timeout} s: {sorted(missing)}")
             time.sleep(0.02)
 
-    def query_stats(self, timeout: float = 2.0) -> dict[str, Any]:
+    def query_stats(self, timeout: float = 2.0, key: bytes | None = None) -> dict[str, Any]:
         """The netsim's statistics (see :func:`query_stats`)."""
-        return query_stats(self._session, self.mission, timeout)
+        return query_stats(self._session, self.mission, timeout, key)
 
     @property
     def session(self) -> zenoh.Session:
@@ -408,22 +409,37 @@ class ZenohTransport:
         return f"ZenohTransport({self.mission!r}, {self.node}, pid={os.getpid()})"
 
 
-def query_stats(session: zenoh.Session, mission: str, timeout: float = 2.0) -> dict[str, Any]:
+def query_stats(session: zenoh.Session, mission: str, timeout: float = 2.0,
+                key: bytes | None = None) -> dict[str, Any]:
     """Query ``netsim/stats`` of ``mission`` over ``session``; returns the decoded JSON.
+
+    With the mission ``key``, every reply is heard and only one signed by the netsim with
+    that key is accepted (a rogue queryable's answer is refused, whichever comes first).
 
     Raises
     ------
     TransportError
-        If no netsim answers within ``timeout`` or the reply is not JSON.
+        If no netsim answers (authentically, with ``key``) within ``timeout``, or the reply
+        is not JSON.
     """
     try:
-        replies = list(session.get(keys.netsim_stats(mission), timeout=timeout))
+        # With a key, hear every replier unconsolidated: a rogue must not hide the netsim.
+        extra = ({"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE}
+                 if key else {})
+        replies = list(session.get(keys.netsim_stats(mission), timeout=timeout, **extra))
     except zenoh.ZError as exc:
         raise TransportError(f"stats query failed: {exc}") from exc
+    refused: list[str] = []
     for reply in replies:
-        if reply.ok is not None:
-            try:
-                return json.loads(reply.ok.payload.to_bytes())
-            except ValueError as exc:
-                raise TransportError(f"stats reply is not JSON: {exc}") from exc
+        if reply.ok is None:
+            continue
+        try:
+            return open_stats(reply.ok.payload.to_bytes(), mission, key)
+        except MessageError as exc:
+            if key is None:
+                raise TransportError(str(exc)) from exc
+            refused.append(str(exc))
+    if refused:
+        raise TransportError(f"no authentic netsim statistics on {keys.netsim_stats(mission)}: "
+                             f"{len(refused)} repl{'y' if len(refused) == 1 else 'ies'} refused ({refused[0]})")
     raise TransportError(f"no netsim answered {keys.netsim_stats(mission)} within {timeout} s")

@@ -319,3 +319,24 @@ def test_hostile_inputs_are_rejected_cheaply(data):
     for fn in (m.decode, m.peek_header):
         with pytest.raises(MessageError):
             fn(data)
+
+
+# --------------------------------------------------------------------------- signed statistics
+
+
+def test_sealed_statistics_open_only_with_the_key_and_mission_they_were_sealed_for() -> None:
+    from netsim.messages import open_stats, seal_stats
+
+    key, stats = b"k" * 32, {"mission": "m1", "totals": {"sent": 3}}
+    sealed = seal_stats(stats, "m1", key)
+    assert open_stats(sealed, "m1", key) == stats
+    assert open_stats(sealed, "m1", None) == stats  # nothing to check it against
+    assert open_stats(seal_stats(stats, "m1", None), "m1", None) == stats
+    for payload, mission, k in ((sealed, "m2", key), (sealed, "m1", b"j" * 32),
+                                (seal_stats(stats, "m1", None), "m1", key),
+                                (sealed.replace(b"3", b"4"), "m1", key)):
+        with pytest.raises(MessageError) as err:
+            open_stats(payload, mission, k)
+        assert err.value.reason == "bad_mac"
+    with pytest.raises(MessageError):
+        open_stats(b"not json", "m1", key)

@@ -15,12 +15,13 @@ rogue, which is the centralised one; every refusal is counted — by the netsim 
 report's ``"rejected"``), by the agents (read through :mod:`_counting_agent`, since the report
 does not carry them) and by the coordinator's stage clock.
 
-Known gaps, pinned as ``xfail(strict=True)`` (see ``docs/security.md``):
+Known gap, pinned as ``xfail(strict=True)`` (see ``docs/security.md``):
 
-* ``netsim/stats`` is an unauthenticated queryable: a rogue answering it first rewrites the
-  report's message and rejection counts;
 * ``radio/rx/<i>`` is open to every client: a rogue that forwards captured radio traffic
   straight into the inboxes defeats the netsim's range model (a "wormhole").
+
+Closed: ``netsim/stats`` answers are signed with the mission key and the coordinator hears
+every replier, so a rogue queryable's forged statistics are refused (G3).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from coordinator.mission import run_mission
 from coordinator.scenario import load_scenario
 from netsim import keys
 from netsim import messages as m
+from netsim.errors import TransportError
 from netsim.zenoh_transport import client_config, query_stats
 
 from _security_procs import ROOT, HandMission, Rogue, alive, write_key
@@ -183,24 +185,67 @@ def _netsim_only(tmp_path: Path) -> HandMission:
     return HandMission(EXAMPLE1, 0, key_file, tmp_path)
 
 
-@pytest.mark.xfail(strict=True, reason="netsim/stats is an unauthenticated queryable: a rogue "
-                   "queryable's forged JSON reaches the coordinator's report (see docs/security.md)")
 def test_rogue_cannot_forge_the_netsim_statistics(tmp_path: Path) -> None:
+    """A rogue queryable on ``netsim/stats`` answers with forged JSON, plain and in the signed
+    form with a wrong MAC: a query with the mission key hears it (it is in play) and takes the
+    netsim's signed answer, every time."""
+    from netsim.messages import load_key
+
     with _netsim_only(tmp_path) as hm:
+        key = load_key(hm.key_file)
         rogue = zenoh.open(client_config(hm.endpoint))
         coordinator = zenoh.open(client_config(hm.endpoint))
         try:
-            forged = json.dumps({"mission": hm.mission, "rejected": {}, "forged": True,
-                                 "totals": {"sent": 0}}).encode()
-            q = rogue.declare_queryable(keys.netsim_stats(hm.mission),
-                                        lambda query: query.reply(query.key_expr, forged))
-            time.sleep(0.3)  # the declaration reaches the router
-            seen = [query_stats(coordinator, hm.mission) for _ in range(5)]
-            q.undeclare()
+            forged = {"mission": hm.mission, "rejected": {}, "forged": True, "totals": {"sent": 0}}
+            plain = json.dumps(forged).encode()
+            wrapped = json.dumps({"body": json.dumps(forged), "mac": "00" * 32}).encode()
+            q1 = rogue.declare_queryable(keys.netsim_stats(hm.mission),
+                                         lambda query: query.reply(query.key_expr, plain))
+            q2 = rogue.declare_queryable(keys.netsim_stats(hm.mission),
+                                         lambda query: query.reply(query.key_expr, wrapped))
+            heard = 0
+            t_end = time.monotonic() + 10.0
+            while heard < 3 and time.monotonic() < t_end:  # until the router routes to all three
+                heard = sum(r.ok is not None for r in coordinator.get(
+                    keys.netsim_stats(hm.mission), timeout=2.0, target=zenoh.QueryTarget.ALL,
+                    consolidation=zenoh.ConsolidationMode.NONE))
+            assert heard == 3, heard
+            seen = [query_stats(coordinator, hm.mission, key=key) for _ in range(5)]
+            q1.undeclare()
+            q2.undeclare()
         finally:
             rogue.close()
             coordinator.close()
     assert not any(s.get("forged") for s in seen), "a forged statistics reply was accepted"
+    assert all(s["mission"] == hm.mission and "totals" in s for s in seen), seen
+
+
+def test_statistics_signed_with_another_key_are_refused(tmp_path: Path) -> None:
+    """Only the rogue answers, with the signed form under a key of its own: refused, and the
+    error says how many replies were."""
+    from netsim.messages import seal_stats
+
+    rogue_key = bytes(range(32))
+    with _netsim_only(tmp_path) as hm:
+        from netsim.messages import load_key
+
+        key = load_key(hm.key_file)
+        other_mission = hm.mission + "x"
+        rogue = zenoh.open(client_config(hm.endpoint))
+        coordinator = zenoh.open(client_config(hm.endpoint))
+        try:
+            payload = seal_stats({"forged": True}, other_mission, rogue_key)
+            q = rogue.declare_queryable(keys.netsim_stats(other_mission),
+                                        lambda query: query.reply(query.key_expr, payload))
+            t_end = time.monotonic() + 10.0
+            while not any(r.ok is not None for r in coordinator.get(keys.netsim_stats(other_mission), timeout=1.0)):
+                assert time.monotonic() < t_end, "the rogue's queryable never answered"
+            with pytest.raises(TransportError, match=r"no authentic netsim statistics.*1 reply refused"):
+                query_stats(coordinator, other_mission, timeout=1.0, key=key)
+            q.undeclare()
+        finally:
+            rogue.close()
+            coordinator.close()
 
 
 class Wormhole(Rogue):
