@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import os
+from collections import OrderedDict
 from functools import lru_cache
 
 import numpy as np
@@ -249,7 +250,9 @@ def spacing_pairs(spec: LatticeSpec, spacing: int) -> PairSet:
     """
     key = _pairs_key(spec, spacing)
     loaded = _PRELOADED.get(key)
-    if loaded is None and key[:4] in _PAIR_DIRS:
+    if loaded is not None:
+        _PRELOADED.move_to_end(key)
+    elif key[:4] in _PAIR_DIRS:
         loaded = _load_one(spec, int(spacing), _PAIR_DIRS[key[:4]])
     return loaded if loaded is not None else _spacing_pairs_cached(*key)
 
@@ -259,8 +262,17 @@ def _pairs_key(spec: LatticeSpec, spacing: int) -> tuple:
             float(spec.max_separation), int(spacing))
 
 
-#: Pair sets loaded from files (:func:`load_spacing_pairs`), consulted before building.
-_PRELOADED: dict[tuple, PairSet] = {}
+#: Pair sets loaded from files (:func:`load_spacing_pairs`), consulted before building;
+#: least recently used first. At most :data:`MAX_LOADED_SPACINGS` stay in memory: an agent
+#: needs one spacing per stage (to its left neighbour), and at L = 5 each set is ~2.3 MB
+#: (three spacings held at once took an optimal agent from 53 to 69 MB RSS).
+_PRELOADED: OrderedDict[tuple, PairSet] = OrderedDict()
+
+#: Loaded pair sets kept at once; an evicted one is read again (not re-checked) when needed.
+MAX_LOADED_SPACINGS = 2
+
+#: Pair files already checked, by (path, inode, size, mtime): a re-read skips the checks.
+_CHECKED: set[tuple] = set()
 
 
 def band_spacings(spec: LatticeSpec) -> list[int]:
@@ -280,7 +292,7 @@ def save_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> 
     for d in band_spacings(spec):
         ps = spacing_pairs(spec, d)
         path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
-        np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr, pred=ps.pred, succ=ps.succ)
+        np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr, pred=ps.pred)
         out.append(path)
     return out
 
@@ -305,22 +317,35 @@ def _load_one(spec: LatticeSpec, d: int, directory: str) -> PairSet | None:
     n_paths = spec.n_paths
     path = os.path.join(directory, f"pairs_{d}.npz")
     key = _pairs_key(spec, d)
-    if not os.path.exists(path):
+    try:
+        st = os.stat(path)
+    except OSError:
         return None
+    signature = (path, st.st_ino, st.st_size, st.st_mtime_ns)
     with np.load(path, allow_pickle=False) as f:
         if str(f["key"]) != repr(key):
             return None
-        indptr, pred, succ = f["indptr"].astype(np.int64), f["pred"].astype(np.intp), f["succ"].astype(np.intp)
-    ok = (indptr.shape == (n_paths + 1,) and indptr[0] == 0 and indptr[-1] == pred.shape[0] == succ.shape[0]
-          and np.all(np.diff(indptr) >= 0) and (pred.size == 0 or (pred.min() >= 0 and pred.max() < n_paths))
-          and np.array_equal(succ, np.repeat(np.arange(n_paths), np.diff(indptr)))
-          # predecessors ascending within each successor's row, as PairSet promises
-          and bool(np.all((np.diff(pred) > 0) | (np.diff(succ) != 0))))
-    if not ok:
-        raise ProblemError(f"{path}: not a valid pair set for this lattice")
-    ps = PairSet(n_paths, n_paths, indptr, pred, succ)
+        indptr, pred = f["indptr"].astype(np.int64, copy=False), f["pred"].astype(np.intp, copy=False)
+    if signature not in _CHECKED:
+        if not _valid_pairs(indptr, pred, n_paths):
+            raise ProblemError(f"{path}: not a valid pair set for this lattice")
+        _CHECKED.add(signature)
+    # No successor array: the protocols read rows by indptr; PairSet.succ builds it if asked.
+    ps = PairSet(n_paths, n_paths, indptr, pred)
     _PRELOADED[key] = ps
+    while len(_PRELOADED) > MAX_LOADED_SPACINGS:
+        _PRELOADED.popitem(last=False)
     return ps
+
+
+def _valid_pairs(indptr: np.ndarray, pred: np.ndarray, n_paths: int) -> bool:
+    """CSR by successor over ``n_paths`` paths, predecessors ascending within each row."""
+    if not (indptr.shape == (n_paths + 1,) and indptr[0] == 0 and indptr[-1] == pred.shape[0]
+            and np.all(np.diff(indptr) >= 0) and (pred.size == 0 or (pred.min() >= 0 and pred.max() < n_paths))):
+        return False
+    rising = np.diff(pred) > 0
+    rising[indptr[1:-1][(indptr[1:-1] > 0) & (indptr[1:-1] < pred.shape[0])] - 1] = True  # a row starts here
+    return bool(np.all(rising))
 
 
 def lattice_team_return(window: FieldWindow, paths: np.ndarray) -> float:

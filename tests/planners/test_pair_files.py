@@ -15,6 +15,7 @@ from planners import lattice as lat
 def _fresh_caches():
     lat._PRELOADED.clear()
     lat._PAIR_DIRS.clear()
+    lat._CHECKED.clear()
     lat._spacing_pairs_cached.cache_clear()
     yield
     lat._PRELOADED.clear()
@@ -51,3 +52,35 @@ def test_files_of_another_spec_are_ignored_and_corrupt_ones_refused(tmp_path: Pa
     lat.load_spacing_pairs(a, tmp_path)
     with pytest.raises(ProblemError, match="not a valid pair set"):
         lat.spacing_pairs(a, 3)
+
+
+def test_at_most_two_loaded_spacings_stay_in_memory_and_evicted_ones_read_back_equal(tmp_path: Path) -> None:
+    spec = LatticeSpec((-1, 0, 1), 4, 0.5, 5.5)  # spacings 1..5
+    built = {d: lat.spacing_pairs(spec, d) for d in lat.band_spacings(spec)}
+    assert len(built) == 5
+    lat.save_spacing_pairs(spec, tmp_path)
+    lat._spacing_pairs_cached.cache_clear()
+    lat.load_spacing_pairs(spec, tmp_path)
+    for d in [1, 2, 3, 1, 5, 2, 4, 4, 1]:
+        got = lat.spacing_pairs(spec, d)
+        assert np.array_equal(got.indptr, built[d].indptr) and np.array_equal(got.pred, built[d].pred)
+        assert len(lat._PRELOADED) <= lat.MAX_LOADED_SPACINGS
+        assert got._succ is None  # the successor array is not held
+    assert np.array_equal(got.succ, built[1].succ)  # but built when asked
+    assert lat._spacing_pairs_cached.cache_info().currsize == 0
+    assert len(lat._CHECKED) == 5  # every file checked once, re-reads not re-checked
+
+
+def test_a_row_out_of_order_is_refused_even_after_the_file_was_checked(tmp_path: Path) -> None:
+    spec = LatticeSpec(lookahead=3)
+    lat.save_spacing_pairs(spec, tmp_path)
+    lat.load_spacing_pairs(spec, tmp_path)
+    ps = lat.spacing_pairs(spec, 2)
+    row = int(np.argmax(np.diff(ps.indptr) >= 2))
+    i = int(ps.indptr[row])
+    data = dict(np.load(tmp_path / "pairs_2.npz"))
+    data["pred"][[i, i + 1]] = data["pred"][[i + 1, i]]  # still in range, rows intact
+    np.savez(tmp_path / "pairs_2.npz", **data)
+    lat._PRELOADED.clear()
+    with pytest.raises(ProblemError, match="not a valid pair set"):
+        lat.spacing_pairs(spec, 2)
