@@ -51,29 +51,6 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
 
-#: glibc ``mallopt`` parameter: allocations from this size on are mmapped (see below).
-_M_MMAP_THRESHOLD = -3
-
-
-def return_large_buffers_to_the_os(threshold: int = 2 * 1024 * 1024) -> bool:
-    """Keep glibc from growing its mmap threshold, so freed numpy buffers leave the process.
-
-    glibc raises the threshold after each large block is freed (up to 32 MB), after which
-    multi-megabyte buffers (the pair sets being read and evicted, ~2.3 MB each at L = 5)
-    come from the heap and their pages stay resident once freed: +3 MB RSS per optimal
-    agent. Fixing it at 2 MB turns that off, while a planning step's ~1 MB temporaries stay
-    on the heap (an mmap each would cost page faults on every stage). Returns False where
-    there is no glibc (a no-op).
-    """
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None)
-        return bool(libc.mallopt(_M_MMAP_THRESHOLD, int(threshold)))
-    except (OSError, AttributeError):
-        return False
-
-
 def _own_world(scenario, index: int):  # noqa: ANN001, ANN202 - Scenario, (AgentWorld, int, ndarray)
     """This UAV's world: its sensor on the lattice, or its own candidate paths in the plane."""
     from coordinator.errors import CoordinatorError
@@ -105,7 +82,6 @@ def run(args: argparse.Namespace) -> int:
     from coordinator.scenario import load_scenario
     from netsim.zenoh_transport import ZenohTransport
 
-    return_large_buffers_to_the_os()
     try:
         scenario = load_scenario(args.scenario, stages=args.stages)
         world, n, position = _own_world(scenario, args.index)

@@ -263,13 +263,15 @@ def _pairs_key(spec: LatticeSpec, spacing: int) -> tuple:
 
 
 #: Pair sets loaded from files (:func:`load_spacing_pairs`), consulted before building;
-#: least recently used first. At most :data:`MAX_LOADED_SPACINGS` stay in memory: an agent
-#: needs one spacing per stage (to its left neighbour), and at L = 5 each set is ~2.3 MB
-#: (three spacings held at once took an optimal agent from 53 to 69 MB RSS).
+#: least recently used first, at most :data:`MAX_LOADED_BYTES` of them mapped (the newest
+#: always stays). An agent needs one spacing per stage (to its left neighbour); at L = 5
+#: each set is ~2.3 MB, and holding all three of the band (1, 5) took an optimal agent
+#: from 53 to 69 MB RSS (58.7 MB holding one). An evicted set is mapped again when needed:
+#: page faults on pages already in the page cache, and the 25 kB indptr read again.
 _PRELOADED: OrderedDict[tuple, PairSet] = OrderedDict()
 
-#: Loaded pair sets kept at once; an evicted one is read again (not re-checked) when needed.
-MAX_LOADED_SPACINGS = 2
+#: Bytes of loaded pair sets kept mapped at once (one set at L = 5).
+MAX_LOADED_BYTES = 3 * 1024 * 1024
 
 #: Pair files already checked, by (path, inode, size, mtime): a re-read skips the checks.
 _CHECKED: set[tuple] = set()
@@ -292,7 +294,9 @@ def save_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> 
     for d in band_spacings(spec):
         ps = spacing_pairs(spec, d)
         path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
-        np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr, pred=ps.pred)
+        # pred apart, as a plain .npy: an agent maps it instead of reading it (see _load_one).
+        np.save(os.path.join(os.fspath(directory), f"pairs_{d}_pred.npy"), np.asarray(ps.pred, dtype=np.intp))
+        np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr)
         out.append(path)
     return out
 
@@ -316,16 +320,25 @@ _PAIR_DIRS: dict[tuple, str] = {}
 def _load_one(spec: LatticeSpec, d: int, directory: str) -> PairSet | None:
     n_paths = spec.n_paths
     path = os.path.join(directory, f"pairs_{d}.npz")
+    pred_path = os.path.join(directory, f"pairs_{d}_pred.npy")
     key = _pairs_key(spec, d)
     try:
-        st = os.stat(path)
+        st, sp = os.stat(path), os.stat(pred_path)
     except OSError:
         return None
-    signature = (path, st.st_ino, st.st_size, st.st_mtime_ns)
-    with np.load(path, allow_pickle=False) as f:
-        if str(f["key"]) != repr(key):
-            return None
-        indptr, pred = f["indptr"].astype(np.int64, copy=False), f["pred"].astype(np.intp, copy=False)
+    signature = (path, st.st_ino, st.st_size, st.st_mtime_ns, sp.st_ino, sp.st_size, sp.st_mtime_ns)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != repr(key):
+                return None
+            indptr = f["indptr"].astype(np.int64, copy=False)
+        # Mapped, not read: the pages come from the page cache (shared by every agent of
+        # the machine), and an evicted set costs only page faults to map again.
+        pred = np.load(pred_path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, KeyError) as exc:
+        raise ProblemError(f"{path}: unreadable pair set: {exc}") from exc
+    if pred.dtype != np.intp or pred.ndim != 1:
+        raise ProblemError(f"{pred_path}: not a valid pair set for this lattice")
     if signature not in _CHECKED:
         if not _valid_pairs(indptr, pred, n_paths):
             raise ProblemError(f"{path}: not a valid pair set for this lattice")
@@ -333,7 +346,7 @@ def _load_one(spec: LatticeSpec, d: int, directory: str) -> PairSet | None:
     # No successor array: the protocols read rows by indptr; PairSet.succ builds it if asked.
     ps = PairSet(n_paths, n_paths, indptr, pred)
     _PRELOADED[key] = ps
-    while len(_PRELOADED) > MAX_LOADED_SPACINGS:
+    while len(_PRELOADED) > 1 and sum(p.indptr.nbytes + p.pred.nbytes for p in _PRELOADED.values()) > MAX_LOADED_BYTES:
         _PRELOADED.popitem(last=False)
     return ps
 
