@@ -57,7 +57,7 @@ MAX_BUFFERED = 256
 LINK_NONE, LINK_DOWN, LINK_UP = -1, 0, 1
 
 #: Message kinds that are acknowledged and retransmitted.
-RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart",
+RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart",
                       "contingency_update"})
 
 
@@ -500,7 +500,7 @@ class AgentProtocol:
                     continue  # the exact optimum failed too: the deadline flies the contingency
                 first = self.round.ctx.segment.first  # type: ignore[union-attr]
                 out += self._switch_to_fallback(now, start=first)
-                if not first:
+                if not first and o.relay:
                     out += self._restart_upstream(now)
         if self.committed and not self._told_left:
             out += self._tell_left(now)

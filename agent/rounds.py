@@ -24,13 +24,21 @@ Message counts per stage and segment of ``m`` agents when nothing fails:
     ``m - 1`` :class:`ChainForward` (head → tail) carrying the sender's candidate geometry
     and ``mu``, then ``m - 1`` :class:`ChainBackward` carrying the choice: ``2 (m - 1)``.
 ``best-leader`` (Algorithm 5.1)
-    All waves batched: a right sweep (``m - 1``; agent ``v`` extends every wave led from
-    its left and adds its own), a left sweep carrying the completed right-hand sums
-    (``m - 1``), and the decision (``m - 1``): ``3 (m - 1)``.
+    All waves batched into two sweeps that run at once: rightwards from the first agent
+    (``m - 1`` :class:`LeaderSweep`; agent ``v`` extends every wave led from its left and
+    adds its own) and leftwards from the last (``m - 1``; waves led from its right). A
+    wave's right and left halves are independent (each vehicle is constrained by its
+    neighbour on the leader's side only), so when the sweeps reach the ends the last agent
+    holds every wave's right-hand sum and the first agent every left-hand one. These are
+    relayed across the segment (``2 (m - 1)`` :class:`LeaderSums`) and every agent picks
+    the same best leader from the same two vectors: ``4 (m - 1)`` messages, but the
+    decision is ``2 (m - 1)`` hops from the start, as for the chain DP (it was ``3 (m - 1)``
+    when the sweeps ran one after the other and a decision followed them).
 
 If a heuristic finds no feasible plan the segment falls back to ``optimal`` (as the
-centralised planner does): the agent that notices relays a :class:`Restart` back to the
-segment's first agent, which starts attempt 1.
+centralised planner does): for best paths the agent that notices relays a
+:class:`Restart` back to the segment's first agent, which starts attempt 1; for best
+leader every agent sees the empty totals itself and the first one starts.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from netsim.messages import ChainBackward, ChainForward, LeaderDecision, LeaderSweep, Message
+from netsim.messages import ChainBackward, ChainForward, LeaderSums, LeaderSweep, Message
 from planners import CandidateSet
 from planners.best_paths import reduced_step
 from planners.chain_dp import forward_step
@@ -71,7 +79,13 @@ class Decide:
 
 @dataclass(frozen=True)
 class Fallback:
-    """Output: the heuristic found no feasible plan here; the segment must fall back to optimal."""
+    """Output: the heuristic found no feasible plan here; the segment must fall back to optimal.
+
+    ``relay``: whether the agents upstream must be told (a :class:`Restart` towards the
+    segment's first agent); False when every agent of the segment finds out by itself.
+    """
+
+    relay: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,7 +293,8 @@ class BestPathsRound:
 
 
 class LeaderRound:
-    """Algorithm 5.1 with all the segment's waves batched into three sweeps (see module docs)."""
+    """Algorithm 5.1 with all the segment's waves batched into two concurrent sweeps (see
+    module docs), then the completed sums relayed both ways; every agent decides alone."""
 
     name = "best-leader"
 
@@ -288,6 +303,11 @@ class LeaderRound:
         self.n = ctx.n_agents
         self.paths: dict[int, np.ndarray] = {}  # wave leader -> this agent's path in it (L,) lateral
         self.rets: dict[int, float] = {}
+        # Per leader (N,): the sum over the leader and the vehicles to its right (from the
+        # rightward sweep), and over the vehicles to its left (leftward sweep); -inf: dead.
+        self.right: np.ndarray | None = None
+        self.left: np.ndarray | None = None
+        self.decided = False
         seg = ctx.segment
         if seg.fixed is not None:
             fixed = np.asarray(seg.fixed, dtype=np.float64)
@@ -302,7 +322,7 @@ class LeaderRound:
                 self.paths[ctx.index] = own.paths[0, col]
                 self.rets[ctx.index] = float(own.values[0, col])
 
-    def _sweep(self, direction: int, leaders: list[int], sums: list[float], right: np.ndarray | None) -> Send:
+    def _sweep(self, direction: int, leaders: list[int], sums: list[float]) -> Send:
         c = self.ctx
         dst = c.index + direction
         if leaders:
@@ -312,22 +332,40 @@ class LeaderRound:
         msg = LeaderSweep(
             **c.header(dst), direction=direction, origin=c.origin(),
             leaders=np.asarray(leaders, dtype=np.int64), paths=paths,
-            sums=np.asarray(sums, dtype=np.float64), right_sums=right, attempt=c.attempt,
+            sums=np.asarray(sums, dtype=np.float64), attempt=c.attempt,
         )
         return Send(dst, msg)
 
+    def _sums(self, direction: int, sums: np.ndarray) -> Send:
+        c = self.ctx
+        dst = c.index + direction
+        return Send(dst, LeaderSums(**c.header(dst), direction=direction, sums=sums, attempt=c.attempt))
+
+    def _own(self, left_side: bool) -> tuple[list[int], list[float]]:
+        """This agent's own wave: its return counts on the right-hand side only."""
+        if not self.own_alive:
+            return [], []
+        return [self.ctx.index], [0.0 if left_side else 0.0 + self.rets[self.ctx.index]]
+
+    @staticmethod
+    def _vector(n: int, leaders: list[int], sums: list[float]) -> np.ndarray:
+        out = np.full(n, -np.inf)
+        out[leaders] = sums
+        return out
+
     def start(self) -> Outputs:
         c = self.ctx
-        if not c.segment.first:
-            return []
-        leaders = [c.index] if self.own_alive else []
-        sums = [0.0 + self.rets[c.index]] if self.own_alive else []
-        if c.segment.last:
-            right = np.full(self.n, -np.inf)
-            if self.own_alive:
-                right[c.index] = sums[0]
-            return self._decide_at_first([], [], right)
-        return [self._sweep(+1, leaders, sums, None)]
+        seg = c.segment
+        out: Outputs = []
+        if seg.first and seg.last:
+            self.right = self._vector(self.n, *self._own(False))
+            self.left = self._vector(self.n, *self._own(True))
+            return self._maybe_decide()
+        if seg.first:
+            out.append(self._sweep(+1, *self._own(False)))
+        if seg.last:
+            out.append(self._sweep(-1, *self._own(True)))
+        return out
 
     def _extend(self, msg: LeaderSweep, side: str) -> tuple[list[int], list[float]]:
         """Extend the message's waves by this agent's constrained best paths."""
@@ -367,52 +405,55 @@ class LeaderRound:
         seg = c.segment
         if isinstance(msg, LeaderSweep) and msg.direction == +1 and msg.sender == c.index - 1 and not seg.first:
             leaders, sums = self._extend(msg, "left")
-            if self.own_alive:
-                leaders.append(c.index)
-                sums.append(0.0 + self.rets[c.index])
+            own_l, own_s = self._own(False)
+            leaders, sums = leaders + own_l, sums + own_s
             if not seg.last:
-                return [self._sweep(+1, leaders, sums, None)]
-            # Last of the segment: the right-hand sums are complete; start the left sweep.
-            right = np.full(self.n, -np.inf)
-            right[leaders] = sums
-            mine = [c.index] if right[c.index] > -np.inf else []
-            return [self._sweep(-1, mine, [0.0] * len(mine), right)]
+                return [self._sweep(+1, leaders, sums)]
+            # Last of the segment: the right-hand sums are complete; relay them leftwards.
+            self.right = self._vector(self.n, leaders, sums)
+            return [self._sums(-1, self.right), *self._maybe_decide()]
         if isinstance(msg, LeaderSweep) and msg.direction == -1 and msg.sender == c.index + 1 and not seg.last:
-            if msg.right_sums is None or msg.right_sums.shape != (self.n,):
-                raise ValueError("leader_sweep: right_sums must have one entry per agent")
             leaders, sums = self._extend(msg, "right")
-            if seg.first:
-                return self._decide_at_first(leaders, sums, msg.right_sums)
-            if self.own_alive and msg.right_sums[c.index] > -np.inf:
-                leaders.append(c.index)
-                sums.append(0.0)
-            return [self._sweep(-1, leaders, sums, msg.right_sums)]
-        if isinstance(msg, LeaderDecision) and msg.sender == c.index - 1 and not seg.first:
-            return self._commit(msg.leader)
+            own_l, own_s = self._own(True)
+            leaders, sums = leaders + own_l, sums + own_s
+            if not seg.first:
+                return [self._sweep(-1, leaders, sums)]
+            self.left = self._vector(self.n, leaders, sums)
+            return [self._sums(+1, self.left), *self._maybe_decide()]
+        if isinstance(msg, LeaderSums) and self.right is None and msg.direction == -1 \
+                and msg.sender == c.index + 1 and not seg.last:
+            self.right = self._checked(msg)
+            out: Outputs = [] if seg.first else [self._sums(-1, self.right)]
+            return out + self._maybe_decide()
+        if isinstance(msg, LeaderSums) and self.left is None and msg.direction == +1 \
+                and msg.sender == c.index - 1 and not seg.first:
+            self.left = self._checked(msg)
+            out = [] if seg.last else [self._sums(+1, self.left)]
+            return out + self._maybe_decide()
         return []
 
-    def _decide_at_first(self, leaders: list[int], left: list[float], right: np.ndarray) -> Outputs:
-        c = self.ctx
-        totals = np.full(self.n, -np.inf)
-        for m, s in zip(leaders, left):
-            if right[m] > -np.inf:
-                totals[m] = s + float(right[m])
-        if self.own_alive and right[c.index] > -np.inf:
-            totals[c.index] = 0.0 + float(right[c.index])
+    def _checked(self, msg: LeaderSums) -> np.ndarray:
+        if msg.sums.shape != (self.n,):
+            raise ValueError("leader_sums: sums must have one entry per agent")
+        return np.asarray(msg.sums, dtype=np.float64)
+
+    def _maybe_decide(self) -> Outputs:
+        """Once both sums are known: the best leader (the smallest index among equals)."""
+        if self.decided or self.right is None or self.left is None:
+            return []
+        self.decided = True
+        alive = (self.left > -np.inf) & (self.right > -np.inf)
+        totals = np.where(alive, self.left + np.where(alive, self.right, 0.0), -np.inf)
         m = int(np.argmax(totals))
         if totals[m] == -np.inf:
-            return [Fallback()]
-        return self._commit(m)
-
-    def _commit(self, leader: int) -> Outputs:
+            # Every agent of the segment sees the same sums: each falls back on its own,
+            # and the first one starts the optimum (no Restart needs relaying).
+            return [Fallback(relay=False)]
         c = self.ctx
-        if leader not in self.paths:
-            return []
-        p = c.world.to_paths(np.asarray(self.paths[leader])[None])[0]
-        out: Outputs = [Decide(p, f"{self.name}: leader {leader}")]
-        if not c.segment.last:
-            out.append(Send(c.index + 1, LeaderDecision(**c.header(c.index + 1), leader=leader, attempt=c.attempt)))
-        return out
+        if m not in self.paths:
+            return []  # cannot happen with consistent sums: the deadline flies the contingency
+        p = c.world.to_paths(np.asarray(self.paths[m])[None])[0]
+        return [Decide(p, f"{self.name}: leader {m}")]
 
 
 def make_round(algorithm: str, ctx: RoundContext):

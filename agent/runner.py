@@ -48,7 +48,7 @@ REPORTED_PROTOCOL_COUNTERS = REJECTING_PROTOCOL_COUNTERS + HOUSEKEEPING_COUNTERS
 #: Stages from here on are refused: the stage after them must still be encodable.
 MAX_STAGE = MAX_SEQ - 1
 
-RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart", "ack", "beacon",
+RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart", "ack", "beacon",
                          "contingency_update"})
 
 

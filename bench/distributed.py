@@ -14,7 +14,7 @@ relay hosting the router, N agent processes, the coordinator in this process):
     planner's own cache build) and the median over stages >= 1. Also measured: CPU seconds
     per stage of every process of the mission (relay, agents, coordinator), radio messages
     and bytes per stage, and stages in which a planning message was retransmitted (more
-    planning messages than the protocol's 2(N-1) / 3(N-1), from the netsim's per-kind counts).
+    planning messages than the protocol's 2(N-1) / 4(N-1), from the netsim's per-kind counts).
 ``scaling``
     N = 8, 16, 32 agent processes, :data:`SCALING_STAGES` stages, every protocol, over a wide
     random field (spacing 3, band (1, 5), L = 5), stage deadline :data:`SCALING_DEADLINE_S`
@@ -75,7 +75,7 @@ PINGS_QUICK = 60
 PLANNING = {
     "optimal": (("chain_forward", "chain_backward"), 2),
     "best-paths": (("chain_forward", "chain_backward"), 2),
-    "best-leader": (("leader_sweep", "leader_decision"), 3),
+    "best-leader": (("leader_sweep", "leader_sums"), 4),
 }
 
 _TCK = os.sysconf("SC_CLK_TCK")

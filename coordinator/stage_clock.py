@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from netsim.errors import MessageError
-from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StageStart, decode, encode
 from netsim.transport import Transport
 
 __all__ = ["StageRecord", "StageClock"]
@@ -264,8 +264,6 @@ class StageClock:
                     self._begin(self._prepared)
         elif channel == "commit" and isinstance(msg, Commit):
             self._on_commit(msg)
-        elif channel == "telemetry" and isinstance(msg, Telemetry):
-            pass  # the netsim uses telemetry; the coordinator trusts commits for the record
         else:
             self.rejected["kind"] += 1
 

@@ -22,7 +22,7 @@ from .linkmodel import COUNTERS, METRICS, LinkModel, Verdict
 from .memory import MemoryNetwork, MemoryTimer, MemoryTransport
 from .messages import (BROADCAST, COORDINATOR, MAX_MESSAGE_BYTES, MESSAGE_KINDS, NETSIM,
                        WIRE_VERSION, Ack, ChainBackward, ChainForward, Commit, FaultCommand,
-                       Header, Hello, LeaderDecision, LeaderSweep, Message, Restart, Shutdown,
+                       Header, Hello, LeaderSums, LeaderSweep, Message, Restart, Shutdown,
                        StageStart,
                        Telemetry, decode, encode, load_key, peek_header, register, sign, verify)
 from .transport import (PUBLISHES, RECEIVES, Handler, NetsimCore, Node, PeerHandler, Timer,
@@ -34,7 +34,7 @@ __all__ = [
     # messages
     "WIRE_VERSION", "MAX_MESSAGE_BYTES", "COORDINATOR", "NETSIM", "BROADCAST", "MESSAGE_KINDS",
     "Header", "Message", "StageStart", "Telemetry", "Commit", "ChainForward", "ChainBackward",
-    "LeaderSweep", "LeaderDecision", "Restart", "Ack", "Hello", "Shutdown", "FaultCommand",
+    "LeaderSweep", "LeaderSums", "Restart", "Ack", "Hello", "Shutdown", "FaultCommand",
     "encode", "decode", "peek_header", "sign", "verify", "load_key", "register",
     # keys
     "keys",

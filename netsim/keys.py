@@ -7,7 +7,7 @@ Every key of a mission lives under ``coopsearch/<mission>/``::
                                sender equals <sender>.
     radio/rx/<recipient>       netsim -> agent inbox. Only the netsim publishes here, after the
                                link model allowed the delivery.
-    telemetry/<agent>          agent -> netsim and coordinator: true position after the last step.
+    telemetry/<agent>          agent -> netsim: true position after the last step.
     control/stage              coordinator -> all agents: StageStart, Shutdown.
     control/commit/<agent>     agent -> coordinator: Commit.
     control/hello/<agent>      agent -> coordinator: Hello (once, on start).

@@ -1,7 +1,7 @@
 """Wire messages: the one module that defines what travels between processes.
 
 Every message is a frozen dataclass validated on construction and on decode. On the wire it is
-one msgpack array (``WIRE_VERSION = 1``)::
+one msgpack array (``WIRE_VERSION = 2``; 2 replaced ``leader_decision`` by ``leader_sums``)::
 
     [version, kind, mission, sender, recipient, stage, seq, body, mac]
 
@@ -65,7 +65,7 @@ __all__ = [
     "ChainForward",
     "ChainBackward",
     "LeaderSweep",
-    "LeaderDecision",
+    "LeaderSums",
     "Restart",
     "Beacon",
     "ContingencyUpdate",
@@ -85,7 +85,7 @@ __all__ = [
     "load_key",
 ]
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 MAX_AGENT = 4095
 MAX_SEQ = 2**63 - 1
@@ -565,20 +565,24 @@ class LeaderSweep(Message):
     leaders: np.ndarray = spec(Array("i", shapes=(("B",),), lo=0, hi=MAX_AGENT))
     paths: np.ndarray = spec(Array("n", shapes=(("B", None), ("B", None, 2))))
     sums: np.ndarray = spec(Array("f", shapes=(("B",),), allow_inf=True))
-    # Completed right-hand sums of every wave (N,), -inf for dead waves; on the left sweep only.
-    right_sums: np.ndarray | None = spec(
-        Array("f", shapes=((None,),), allow_inf=True, optional=True), None)
     contingency: np.ndarray | None = spec(_PATH, None)
     attempt: int = spec(_ATTEMPT, 0)
 
 
 @register
 @dataclass(frozen=True, kw_only=True, eq=False)
-class LeaderDecision(Message):
-    """The leader the team agreed on for ``stage``."""
+class LeaderSums(Message):
+    """The completed sums of one sweep of best leader, relayed along the segment.
 
-    KIND: ClassVar[str] = "leader_decision"
-    leader: int = spec(Int(lo=0, hi=MAX_AGENT))
+    ``direction`` -1: from the segment's last agent leftwards, the sums of the rightward
+    sweep (each wave's leader and the vehicles to its right); +1: from the first agent
+    rightwards, the leftward sweep's sums (the vehicles to a leader's left). ``sums`` has
+    one entry per agent of the team, ``-inf`` for a wave that died or did not run.
+    """
+
+    KIND: ClassVar[str] = "leader_sums"
+    direction: int = spec(Int(lo=-1, hi=1, choices=(-1, 1)))
+    sums: np.ndarray = spec(Array("f", shapes=((None,),), nonempty=True, allow_inf=True))
     attempt: int = spec(_ATTEMPT, 0)
 
 

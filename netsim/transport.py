@@ -61,7 +61,9 @@ PeerHandler = Callable[[str, int, bool], None]
 
 RECEIVES: dict[str, tuple[str, ...]] = {
     "agent": ("radio", "stage"),
-    "coordinator": ("telemetry", "commit", "hello"),
+    # Not telemetry: the netsim uses it, the coordinator trusts commits (decoding 7 to 32
+    # positions a stage only to drop them cost it a third of its CPU).
+    "coordinator": ("commit", "hello"),
 }
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "agent": ("telemetry", "commit", "hello"),

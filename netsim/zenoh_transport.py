@@ -210,8 +210,7 @@ class ZenohTransport:
                 "stage": s.declare_publisher(keys.control_stage(m), congestion_control=_BLOCK),
                 "fault": s.declare_publisher(keys.netsim_fault(m), congestion_control=_BLOCK),
             }
-            subs = {"telemetry": keys.telemetry_all(m), "commit": keys.control_commit_all(m),
-                    "hello": keys.control_hello_all(m)}
+            subs = {"commit": keys.control_commit_all(m), "hello": keys.control_hello_all(m)}
         assert set(subs) == set(RECEIVES[node.role])
         q = self._q
         self._subs = [s.declare_subscriber(key, self._make_cb(ch, q)) for ch, key in subs.items()]

@@ -14,7 +14,7 @@ from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
 from coordinator.plane_sim import plane_problem
 
-PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"}
+PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart"}
 
 
 def _choice(world: PlaneWorld, plan: np.ndarray) -> int:
@@ -57,7 +57,7 @@ def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
     kinds = result.netsim["kinds"]["per_stage"]["0"]
     fell_back = sum(a["counters"].get("fallback", 0) for a in result.agents)
     if not fell_back:
-        per_link = {"optimal": 2, "best-paths": 2, "best-leader": 3}[algorithm]
+        per_link = {"optimal": 2, "best-paths": 2, "best-leader": 4}[algorithm]
         assert sum(v for k, v in kinds.items() if k in PLANNING_KINDS) == per_link * 2
 
 

@@ -12,8 +12,8 @@ import pytest
 from coordinator.memory_mission import run_lattice_memory_mission
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
-MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 3}
-PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_decision", "restart"}
+MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 4}
+PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart"}
 
 
 def random_mission(seed: int):

@@ -11,7 +11,7 @@ so no message is retransmitted and the radio counts are exact: each stage must s
 identical protocol code sends on the in-memory network, which is at least the documented
 beacons and planning messages, each acknowledged; and the netsim's per-kind counts
 (``messages_by_kind``) must show exactly the documented planning messages per stage:
-2(N-1) for the chain protocols, 3(N-1) for best leader.
+2(N-1) for the chain protocols, 4(N-1) for best leader.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ SCENARIOS = ("mission_n7_l5.toml", "mission_n3_l3_csv.toml", "mission_n5_l4.toml
 PLANNING = {
     "optimal": (("chain_forward", "chain_backward"), 2),
     "best-paths": (("chain_forward", "chain_backward"), 2),
-    "best-leader": (("leader_sweep", "leader_decision"), 3),
+    "best-leader": (("leader_sweep", "leader_sums"), 4),
 }
 #: Stage deadline of fault-free missions: retransmissions (every 1 % of it) never happen.
 LONG_DEADLINE = "120"

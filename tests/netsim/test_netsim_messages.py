@@ -27,7 +27,7 @@ def _commit(**kw):
 def test_every_kind_is_registered():
     assert set(m.MESSAGE_KINDS) == {
         "stage_start", "telemetry", "commit", "chain_forward", "chain_backward",
-        "leader_sweep", "leader_decision", "restart", "beacon", "contingency_update", "rejoin", "ack", "hello", "shutdown",
+        "leader_sweep", "leader_sums", "restart", "beacon", "contingency_update", "rejoin", "ack", "hello", "shutdown",
         "fault_command"}
 
 
@@ -107,7 +107,7 @@ def test_cross_field_dimensions():
 
 def test_wrong_version_unknown_kind_and_structure():
     good = msgpack.unpackb(m.encode(_commit()))
-    for i, value, reason in [(0, 2, "version"), (0, "1", "malformed"), (1, "nope", "kind"),
+    for i, value, reason in [(0, m.WIRE_VERSION + 1, "version"), (0, 1, "version"), (0, "1", "malformed"), (1, "nope", "kind"),
                              (3, 1.0, "invalid"), (8, b"short", "malformed")]:
         items = list(good)
         items[i] = value

@@ -331,7 +331,7 @@ class Rogue:
                         (key, m.LeaderSweep(**hdr, direction=1, origin=np.array([0.0]),
                                             leaders=np.array([s]), paths=np.zeros((1, L), np.int64),
                                             sums=np.array([1e9]))),
-                        (key, m.LeaderDecision(**hdr, leader=s)),
+                        (key, m.LeaderSums(**hdr, direction=-1, sums=np.full(n, 1e9))),
                         (key, m.Restart(**hdr)),
                         (key, m.Beacon(**hdr, contingency=np.full((L, 1), 0.0))),
                         (key, m.Ack(**hdr, acked_seq=0)),

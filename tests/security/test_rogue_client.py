@@ -160,7 +160,7 @@ def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch
     assert agent_counters.get("stale_stage_start", 0) > 0, agent_counters
     assert not any(k.startswith("inconsistent") for k in agent_counters), agent_counters
 
-    # The coordinator refused forged and replayed commits, hellos, telemetry.
+    # The coordinator refused forged and replayed commits and hellos.
     assert clock.rejected.get("mac", 0) > 0, clock.rejected
     assert clock.rejected.get("late_commit", 0) + clock.rejected.get("duplicate_commit", 0) > 0, \
         clock.rejected
