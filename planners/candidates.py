@@ -94,7 +94,7 @@ class PairSet:
     n_pred, n_succ : int
         ``K_a`` and ``K_b``.
     indptr : ndarray of int64, shape (K_b + 1,)
-    pred : ndarray of intp, shape (nnz,)
+    pred : ndarray of intp or int32, shape (nnz,)  (int32 when mapped from a pair file)
     """
 
     n_pred: int

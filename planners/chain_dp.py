@@ -76,6 +76,21 @@ def predecessor_rank(mu_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, rank
 
 
+#: Pairs gathered at once from a non-intp ``pred`` (numpy casts the indices to intp first).
+_GATHER_CHUNK = 1 << 16
+
+
+def _gather(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values[index]``; an int32 ``index`` (pair files) is cast a chunk at a time, so no
+    temporary intp copy of all of it is made (2.4 MB a step at L = 5, kept by the heap)."""
+    if index.dtype == np.intp or index.shape[0] <= _GATHER_CHUNK:
+        return np.take(values, index)
+    out = np.empty(index.shape[0], dtype=values.dtype)
+    for i in range(0, index.shape[0], _GATHER_CHUNK):
+        np.take(values, index[i : i + _GATHER_CHUNK], out=out[i : i + _GATHER_CHUNK])
+    return out
+
+
 def forward_step(mu_prev: np.ndarray, returns: np.ndarray, link: PairSet) -> tuple[np.ndarray, np.ndarray]:
     """One step 2a–2b of Algorithm 3.3 over sparse pairs.
 
@@ -113,7 +128,7 @@ def forward_step(mu_prev: np.ndarray, returns: np.ndarray, link: PairSet) -> tup
     order, rank = predecessor_rank(mu_prev)
     starts = link.indptr[:-1]
     nonempty = np.flatnonzero(link.indptr[1:] > starts)
-    best = np.minimum.reduceat(np.take(rank, link.pred), starts[nonempty])
+    best = np.minimum.reduceat(_gather(rank, link.pred), starts[nonempty])
     chosen = order[best].astype(np.int64)
     mu[nonempty] = mu_prev[chosen] + returns[nonempty]
     arg[nonempty] = chosen

@@ -264,14 +264,15 @@ def _pairs_key(spec: LatticeSpec, spacing: int) -> tuple:
 
 #: Pair sets loaded from files (:func:`load_spacing_pairs`), consulted before building;
 #: least recently used first, at most :data:`MAX_LOADED_BYTES` of them mapped (the newest
-#: always stays). An agent needs one spacing per stage (to its left neighbour); at L = 5
-#: each set is ~2.3 MB, and holding all three of the band (1, 5) took an optimal agent
-#: from 53 to 69 MB RSS (58.7 MB holding one). An evicted set is mapped again when needed:
-#: page faults on pages already in the page cache, and the 25 kB indptr read again.
+#: always stays). An agent needs one spacing per stage (to its left neighbour), and the
+#: spacing changes from stage to stage, so every set of the band should stay: mapping an
+#: evicted one again (page faults, slow in a VM) cost 6 ms a stage at N = 7, L = 5. Sets
+#: are int32 (~1.2 MB each at L = 5), so the band (1, 5)'s three fit in 3.6 MB: holding
+#: them as intp took an optimal agent from 53 to 69 MB RSS.
 _PRELOADED: OrderedDict[tuple, PairSet] = OrderedDict()
 
-#: Bytes of loaded pair sets kept mapped at once (one set at L = 5).
-MAX_LOADED_BYTES = 3 * 1024 * 1024
+#: Bytes of loaded pair sets kept mapped at once (wide bands or L = 6 exceed it).
+MAX_LOADED_BYTES = 8 * 1024 * 1024
 
 #: Pair files already checked, by (path, inode, size, mtime): a re-read skips the checks.
 _CHECKED: set[tuple] = set()
@@ -295,7 +296,8 @@ def save_spacing_pairs(spec: LatticeSpec, directory: str | os.PathLike[str]) -> 
         ps = spacing_pairs(spec, d)
         path = os.path.join(os.fspath(directory), f"pairs_{d}.npz")
         # pred apart, as a plain .npy: an agent maps it instead of reading it (see _load_one).
-        np.save(os.path.join(os.fspath(directory), f"pairs_{d}_pred.npy"), np.asarray(ps.pred, dtype=np.intp))
+        # int32: half the memory of intp in every agent that maps it (indices < |P| <= 2^31).
+        np.save(os.path.join(os.fspath(directory), f"pairs_{d}_pred.npy"), np.asarray(ps.pred, dtype=np.int32))
         np.savez(path, key=np.array(repr(_pairs_key(spec, d))), indptr=ps.indptr)
         out.append(path)
     return out
@@ -337,7 +339,7 @@ def _load_one(spec: LatticeSpec, d: int, directory: str) -> PairSet | None:
         pred = np.load(pred_path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError, KeyError) as exc:
         raise ProblemError(f"{path}: unreadable pair set: {exc}") from exc
-    if pred.dtype != np.intp or pred.ndim != 1:
+    if pred.dtype != np.int32 or pred.ndim != 1:
         raise ProblemError(f"{pred_path}: not a valid pair set for this lattice")
     if signature not in _CHECKED:
         if not _valid_pairs(indptr, pred, n_paths):

@@ -60,7 +60,7 @@ def test_loaded_spacings_stay_within_the_byte_budget_and_evicted_ones_read_back_
     lat.save_spacing_pairs(spec, tmp_path)
     lat._spacing_pairs_cached.cache_clear()
     lat.load_spacing_pairs(spec, tmp_path)
-    size = {d: ps.indptr.nbytes + ps.pred.nbytes for d, ps in built.items()}
+    size = {d: ps.indptr.nbytes + 4 * ps.nnz for d, ps in built.items()}  # files hold int32
     monkeypatch.setattr(lat, "MAX_LOADED_BYTES", size[1] + size[2] + 1)  # about two at once
     for d in [1, 2, 3, 1, 5, 2, 4, 4, 1]:
         got = lat.spacing_pairs(spec, d)
@@ -69,7 +69,7 @@ def test_loaded_spacings_stay_within_the_byte_budget_and_evicted_ones_read_back_
         assert len(lat._PRELOADED) == 1 or held <= lat.MAX_LOADED_BYTES
         assert 1 <= len(lat._PRELOADED) < 5
         assert got._succ is None  # the successor array is not held
-        assert isinstance(got.pred, np.memmap)  # mapped from the file, not read
+        assert isinstance(got.pred, np.memmap) and got.pred.dtype == np.int32  # mapped, not read
     assert np.array_equal(got.succ, built[1].succ)  # but built when asked
     assert lat._spacing_pairs_cached.cache_info().currsize == 0
     assert len(lat._CHECKED) == 5  # every file checked once, re-reads not re-checked
