@@ -27,7 +27,10 @@ relay hosting the router, N agent processes, the coordinator in this process):
     through a relay, a small message (an ``Ack``) and a ``ChainForward`` of 3125 float64
     (the optimal protocol's forward message at L = 5), signed as in a mission: round trip
     / 2 = one hop (publish, router, relay, router, subscriber, plus the echo's decode and
-    re-encode, timed separately in-process).
+    re-encode, timed separately in-process); and the CPU each message costs the relay, the
+    echo and this process (whole processes, Zenoh's threads included). With the messages a
+    stage sends, that gives the CPU a stage spends on messaging alone on this machine's
+    cores: the floor under the latency ratio printed after the table.
 
 The machine is usually shared: the 1-minute load average is recorded before and after
 every section, and all timings are medians over stages, not best-of runs.
@@ -399,6 +402,7 @@ def hop_section(quick: bool) -> dict[str, Any]:
             t.poll(0.3)
             for kind in ("ack", "chain_forward"):
                 rtt = []
+                cpu0 = (_cpu_s(relay.pid), _cpu_s(echo.pid), time.process_time())
                 for i in range(pings + 10):
                     payload = m.encode(_ping_message(kind, mission, 0, 1, i), key)
                     got.clear()
@@ -409,9 +413,16 @@ def hop_section(quick: bool) -> dict[str, Any]:
                     if got and i >= 10:  # the first few warm the path
                         rtt.append(got[0] - t0)
                     time.sleep(0.002)
+                cpu1 = (_cpu_s(relay.pid), _cpu_s(echo.pid), time.process_time())
                 one_way = [x / 2 for x in rtt]
+                sent = pings + 10
+                # CPU of whole processes (Zenoh's threads included) per message: the relay
+                # routes two per ping, the echo and this process each receive one and send one.
                 result[kind] = {"bytes": len(payload), "one_way_s": _stats(one_way) if one_way else None,
-                                "lost": pings - len(rtt)}
+                                "lost": pings - len(rtt),
+                                "cpu_s_per_message": {"relay_routed": (cpu1[0] - cpu0[0]) / (2 * sent),
+                                                      "echo_in_and_out": (cpu1[1] - cpu0[1]) / sent,
+                                                      "pinger_in_and_out": (cpu1[2] - cpu0[2]) / sent}}
     finally:
         for p in (echo, relay):
             if p is not None:
@@ -521,13 +532,29 @@ def render(result: dict[str, Any]) -> str:
     for kind in ("ack", "chain_forward"):
         h, c = hop.get(kind), hop["codec"][kind]
         if h and h["one_way_s"]:
+            cpu = h.get("cpu_s_per_message") or {}
             rows.append([kind, str(h["bytes"]), _ms(h["one_way_s"]["median"]), _ms(h["one_way_s"]["p90"]),
                          f"{c['encode_sign_s'] * 1e6:.0f}", f"{c['decode_verify_s'] * 1e6:.0f}",
-                         f"{c['peek_header_s'] * 1e6:.1f}", str(h["lost"])])
+                         f"{c['peek_header_s'] * 1e6:.1f}",
+                         *(f"{cpu[k] * 1e6:.0f}" if k in cpu else "-" for k in
+                           ("relay_routed", "echo_in_and_out", "pinger_in_and_out")),
+                         str(h["lost"])])
     out.append(f"One radio hop through the relay (round trip / 2, {hop['pings']} pings; load average "
                f"{', '.join(f'{x:.1f}' for x in hop['loadavg_1min'])})")
     out.append(_table(["message", "bytes", "one-way ms", "p90 ms", "encode+sign us", "decode+verify us",
-                       "peek_header us", "lost"], rows))
+                       "peek_header us", "relay CPU us/msg", "echo CPU us/msg", "pinger CPU us/msg", "lost"], rows))
+    ack = (hop.get("ack") or {}).get("cpu_s_per_message")
+    if ack:
+        # What the table above implies for a stage: every radio message costs a sender, the
+        # relay and a receiver this much CPU, on the machine's cores shared by all processes.
+        per_msg = ack["relay_routed"] + ack["echo_in_and_out"]
+        for r in lat["runs"]:
+            msgs = statistics.median(r["messages_per_stage"][1:] or r["messages_per_stage"])
+            floor = msgs * per_msg / max(1, result["cpus"])
+            out.append(f"  {r['algorithm']}: {msgs:.0f} radio messages a stage x {per_msg * 1e6:.0f} us CPU each "
+                       f"(relay + one agent's receive and send, small messages) / {result['cpus']} CPUs = "
+                       f"{floor * 1e3:.1f} ms a stage of messaging alone, before any planning "
+                       f"(= {floor / statistics.median(r['centralised_s'][1:]):.1f}x the centralised planning time)")
     return "\n".join(out)
 
 
