@@ -160,8 +160,12 @@ def test_relay_routes_by_range_counts_and_rejects(relay):
 def test_stage_control_and_commit_channels(relay):
     agents, coord = setup_team(relay.endpoint, [0, 1, 2])
     try:
-        coord.t.wait_for_peers([("agent", 0), ("agent", 2), ("netsim", 0)], timeout=5)
-        assert {("agent", 1), ("coordinator", 0)} <= coord.t.peers()
+        coord.t.wait_for_peers([("agent", 0), ("agent", 2), ("netsim", 0)], timeout=10)
+        # peers() lists every token, our own included; agent 1 may still be starting (and a
+        # liveliness query may be slow on a loaded machine): ask until it is there.
+        t_end = time.monotonic() + 10.0
+        while not {("agent", 1), ("coordinator", 0)} <= (seen := coord.t.peers(timeout=2.0)):
+            assert time.monotonic() < t_end, seen
         with pytest.raises(TransportError, match="not alive"):
             coord.t.wait_for_peers([("agent", 7)], timeout=0.2)
         coord.t.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
