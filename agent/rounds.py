@@ -342,10 +342,13 @@ class LeaderRound:
         return Send(dst, LeaderSums(**c.header(dst), direction=direction, sums=sums, attempt=c.attempt))
 
     def _own(self, left_side: bool) -> tuple[list[int], list[float]]:
-        """This agent's own wave: its return counts on the right-hand side only."""
+        """This agent's own wave as a sweep starts it: the leader's return is counted in the
+        right-hand sum (``0.0 + R``, the centralised accumulation order), so the left-hand sum
+        starts at 0."""
         if not self.own_alive:
             return [], []
-        return [self.ctx.index], [0.0 if left_side else 0.0 + self.rets[self.ctx.index]]
+        start = 0.0 if left_side else 0.0 + self.rets[self.ctx.index]
+        return [self.ctx.index], [start]
 
     @staticmethod
     def _vector(n: int, leaders: list[int], sums: list[float]) -> np.ndarray:
@@ -443,7 +446,8 @@ class LeaderRound:
             return []
         self.decided = True
         alive = (self.left > -np.inf) & (self.right > -np.inf)
-        totals = np.where(alive, self.left + np.where(alive, self.right, 0.0), -np.inf)
+        totals = np.full(self.n, -np.inf)
+        totals[alive] = self.left[alive] + self.right[alive]  # left + right, as centralised
         m = int(np.argmax(totals))
         if totals[m] == -np.inf:
             # Every agent of the segment sees the same sums: each falls back on its own,
