@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .candidates import ChainProblem
+from .chain_dp import backtrack
 from .errors import InfeasibleError
 from .lattice import FieldWindow, LatticeSpec, check_positions
 from .myopic import best_constrained_paths, best_myopic_paths
@@ -78,12 +79,7 @@ def reduced_step(mu_prev: np.ndarray, constrained: np.ndarray) -> tuple[np.ndarr
 def _finish(mus: np.ndarray, args: list[np.ndarray], index: list[np.ndarray], sizes: list[int]) -> BestPathsResult:
     if mus.shape[0] == 0:
         raise InfeasibleError("optimal best path: no feasible path for some vehicle")
-    j = int(np.argmax(mus))
-    value = float(mus[j])
-    rows = [j]
-    for arg in reversed(args):
-        rows.append(int(arg[rows[-1]]))
-    rows.reverse()
+    value, rows = backtrack(mus, args)  # every kept mu is finite
     return BestPathsResult(value, tuple(int(index[n][r]) for n, r in enumerate(rows)), tuple(sizes))
 
 
@@ -124,8 +120,6 @@ def optimal_best_path_lattice(spec: LatticeSpec, window: FieldWindow, positions:
         index.append(bp.index[arg, cols])
         args.append(arg)
         sizes.append(int(cols.shape[0]))
-    if len(index) < pos.shape[0]:
-        mu = mu[:0]
     return _finish(mu, args, index, sizes)
 
 

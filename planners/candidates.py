@@ -33,6 +33,7 @@ __all__ = [
     "PairSet",
     "ChainProblem",
     "separation_ok",
+    "feasible_matrix",
     "pairs_from_samples",
     "explicit_problem",
     "team_return",
@@ -247,17 +248,26 @@ def pairs_from_samples(
     plane world (K = 50) and the reduced sets of Algorithm 6.1; the full lattice
     enumeration uses the spacing cache of :mod:`planners.lattice` instead.
     """
+    return PairSet.from_matrix(feasible_matrix(a, b, lo, hi, metric))
+
+
+def feasible_matrix(a: CandidateSet, b: CandidateSet, lo: float, hi: float, metric: Metric) -> np.ndarray:
+    """Boolean ``(K_a, K_b)``: which pairs keep ``lo < sep < hi`` at every sample.
+
+    Checked one sample at a time (``O(K_a K_b)`` memory), from the samples alone.
+
+    Raises
+    ------
+    ProblemError
+        If the two sets' samples differ in shape.
+    """
     if a.samples.shape[1:] != b.samples.shape[1:]:
         raise ProblemError("adjacent candidate sets must have samples of the same shape")
     ok = np.ones((a.size, b.size), dtype=bool)
     for t in range(a.samples.shape[1]):
-        sa = a.samples[:, None, t]
-        sb = b.samples[None, :, t]
-        if metric == "lateral":
-            ok &= separation_ok(sa[..., None], sb[..., None], lo, hi, metric)
-        else:
-            ok &= separation_ok(sa[..., None, :], sb[..., None, :], lo, hi, metric)
-    return PairSet.from_matrix(ok)
+        # t:t+1 keeps a sample axis of one, for either metric's sample layout.
+        ok &= separation_ok(a.samples[:, None, t : t + 1], b.samples[None, :, t : t + 1], lo, hi, metric)
+    return ok
 
 
 def explicit_problem(

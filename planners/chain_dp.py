@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .candidates import ChainProblem, PairSet, separation_ok
+from .candidates import ChainProblem, PairSet, feasible_matrix, separation_ok
 from .errors import InfeasibleError, PlannerError
 
 __all__ = [
@@ -132,8 +132,7 @@ def forward_step(mu_prev: np.ndarray, returns: np.ndarray, link: PairSet) -> tup
     chosen = order[best].astype(np.int64)
     mu[nonempty] = mu_prev[chosen] + returns[nonempty]
     arg[nonempty] = chosen
-    arg[mu == -np.inf] = -1
-    mu[arg < 0] = -np.inf
+    arg[mu == -np.inf] = -1  # a feasible predecessor that is itself infeasible
     return mu, arg
 
 
@@ -195,14 +194,7 @@ def chain_dp_naive(problem: ChainProblem) -> ChainResult:
     args: list[np.ndarray] = []
     for n in range(1, problem.n_vehicles):
         a, b = problem.vehicles[n - 1], problem.vehicles[n]
-        feasible = np.ones((a.size, b.size), dtype=bool)
-        for t in range(a.samples.shape[1]):
-            if metric == "lateral":
-                feasible &= separation_ok(a.samples[:, None, t, None], b.samples[None, :, t, None], lo, hi, metric)
-            else:
-                feasible &= separation_ok(
-                    a.samples[:, None, t, None, :], b.samples[None, :, t, None, :], lo, hi, metric
-                )
+        feasible = feasible_matrix(a, b, lo, hi, metric)  # from the samples, not problem.links
         m = mu[:, None] + b.returns[None, :]
         m[~feasible] = -np.inf
         if m.size == 0:
@@ -239,10 +231,7 @@ def brute_force(problem: ChainProblem, limit: int = BRUTE_FORCE_LIMIT) -> ChainR
         a, b = problem.vehicles[n - 1], problem.vehicles[n]
         last = plans[:, -1]
         ok_b = np.flatnonzero(np.isfinite(b.returns))
-        if metric == "lateral":
-            feas = separation_ok(a.samples[last][:, None, :], b.samples[ok_b][None, :, :], lo, hi, metric)
-        else:
-            feas = separation_ok(a.samples[last][:, None, :, :], b.samples[ok_b][None, :, :, :], lo, hi, metric)
+        feas = separation_ok(a.samples[last][:, None], b.samples[ok_b][None, :], lo, hi, metric)
         p_idx, j_idx = np.nonzero(feas)
         if p_idx.shape[0] > limit:
             raise PlannerError(f"brute force would hold {p_idx.shape[0]} partial plans (limit {limit})")

@@ -274,7 +274,7 @@ _PRELOADED: OrderedDict[tuple, PairSet] = OrderedDict()
 #: Bytes of loaded pair sets kept mapped at once (wide bands or L = 6 exceed it).
 MAX_LOADED_BYTES = 8 * 1024 * 1024
 
-#: Pair files already checked, by (path, inode, size, mtime): a re-read skips the checks.
+#: Pair files already checked, by path and (inode, size, mtime) of both files: a re-read skips the checks.
 _CHECKED: set[tuple] = set()
 
 
@@ -370,11 +370,13 @@ def lattice_team_return(window: FieldWindow, paths: np.ndarray) -> float:
     position is outside the field.
     """
     paths = np.asarray(paths, dtype=np.int64)
+    # One lookup per step for the whole team; the sums stay scalar, in that order.
+    values = np.stack([window.values_at(t + 1, paths[:, t]) for t in range(paths.shape[1])], axis=1).tolist()
     total = 0.0
-    for n in range(paths.shape[0]):
+    for row in values:
         r_n = 0.0
-        for t in range(paths.shape[1]):
-            r_n = r_n + float(window.values_at(t + 1, paths[n, t : t + 1])[0])
+        for v in row:
+            r_n = r_n + v
         total = total + r_n
     return total
 
