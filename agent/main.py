@@ -13,7 +13,6 @@ started by hand need no algorithm flag. The mission key (HMAC) comes from
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import threading
 from collections.abc import Sequence
@@ -22,6 +21,7 @@ import numpy as np
 
 from netsim.errors import NetsimError
 from netsim.messages import load_key
+from netsim.stdin_watch import watch_stdin
 from netsim.transport import Node
 from planners import ProblemError
 from planners.lattice import load_spacing_pairs
@@ -120,17 +120,11 @@ def run(args: argparse.Namespace) -> int:
     with transport:
         runner.bind(transport)
         if args.watch_stdin:
-            def watch() -> None:
-                # os.read, not sys.stdin.buffer: a daemon thread blocked inside the buffered
-                # reader holds its lock at interpreter exit and the process aborts (SIGABRT).
-                try:
-                    while os.read(sys.stdin.fileno(), 4096):
-                        pass
-                finally:
-                    runner.done = True
-                    transport.stop()
+            def stop() -> None:
+                runner.done = True
+                transport.stop()
 
-            threading.Thread(target=watch, name="stdin-watch", daemon=True).start()
+            watch_stdin(stop)
         runner.hello()
         transport.run(until=lambda: runner.done)
     return 0

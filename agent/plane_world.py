@@ -37,7 +37,6 @@ class PlaneWorld:
     """
 
     def __init__(self, candidates: VehicleCandidates, min_separation: float, max_separation: float) -> None:
-        self.vc = candidates
         self.lo, self.hi = float(min_separation), float(max_separation)
         self.samples = np.asarray(candidates.samples, dtype=np.float64)  # (K, S, 2)
         self.returns = np.asarray(candidates.returns, dtype=np.float64)

@@ -127,7 +127,6 @@ class _Link:
 class _Pending:
     send: Send
     next_at: float
-    tries: int = 1
 
 
 @dataclass
@@ -231,8 +230,7 @@ class AgentProtocol:
             if not alive:
                 link.status = LINK_DOWN
             else:
-                c = self._context()
-                beacon = Beacon(**c.header(peer), contingency=self.contingency)
+                beacon = Beacon(**self._header(peer), contingency=self.contingency)
                 link.beacon_seq = beacon.seq
                 out += self._send(Send(peer, beacon), now)
         pending, self._future = [m for m in self._future if m.stage == stage], [m for m in self._future if m.stage > stage]
@@ -261,9 +259,8 @@ class AgentProtocol:
             # all we will know of it if the link now goes down).
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
         if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
-            c = self._context()
             ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
-                      seq=next(c.seq), acked_seq=msg.seq)
+                      seq=next(self._seq), acked_seq=msg.seq)
             out.append(Send(msg.sender, ack))
             self.counters["sent_ack"] += 1
         key = (msg.sender, msg.stage, msg.seq)
@@ -319,7 +316,6 @@ class AgentProtocol:
         for p in st.outbox.values():
             if p.next_at <= now:
                 out.append(p.send)
-                p.tries += 1
                 p.next_at = now + st.retransmit_s
                 self.counters["retransmit"] += 1
             nxt = p.next_at if nxt is None else min(nxt, p.next_at)
@@ -347,6 +343,12 @@ class AgentProtocol:
         return True
 
     # -- internals -----------------------------------------------------------------------
+
+    def _header(self, recipient: int) -> dict:
+        """Envelope of a message of ours to ``recipient`` this stage (next sequence number),
+        as :meth:`RoundContext.header` makes it for the rounds."""
+        return {"mission": self.mission, "sender": self.index, "recipient": recipient,
+                "stage": self.stage, "seq": next(self._seq)}
 
     def _context(self, segment: Segment | None = None) -> RoundContext:
         seg = segment or Segment(first=True, last=True)
@@ -481,8 +483,7 @@ class AgentProtocol:
         return self._apply(self.round.start(), now) if start else []
 
     def _restart_upstream(self, now: float) -> list[Output]:
-        c = self._context()
-        return self._send(Send(self.index - 1, Restart(**c.header(self.index - 1), attempt=self.attempt)), now)
+        return self._send(Send(self.index - 1, Restart(**self._header(self.index - 1), attempt=self.attempt)), now)
 
     def _apply(self, outputs: list, now: float) -> list[Output]:
         out: list[Output] = []
@@ -513,8 +514,7 @@ class AgentProtocol:
         left = None if st is None else st.links.get(self.index - 1)
         if left is None or left.status != LINK_UP:
             return []
-        c = self._context()
-        msg = ContingencyUpdate(**c.header(self.index - 1), contingency=self.contingency)
+        msg = ContingencyUpdate(**self._header(self.index - 1), contingency=self.contingency)
         return self._send(Send(self.index - 1, msg), now)
 
     def _commit(self, plan: np.ndarray, contingency: bool, detail: str) -> list[Output]:

@@ -140,6 +140,11 @@ class RoundContext:
 Outputs = list[Send | Decide | Fallback]
 
 
+def _backward_to_left(ctx: RoundContext, choice: int) -> Send:
+    """The backward pass of the chain protocols: ``choice`` for the left neighbour."""
+    return Send(ctx.index - 1, ChainBackward(**ctx.header(ctx.index - 1), choice=choice, attempt=ctx.attempt))
+
+
 def _mask_right(ctx: RoundContext, own: CandidateSet, values: np.ndarray) -> np.ndarray:
     """``values`` with candidates infeasible with the segment's fixed right path set to -inf."""
     if ctx.segment.right_path is None:
@@ -182,12 +187,8 @@ class ChainRound:
             return []  # nothing feasible: the deadline flies the contingency
         out: Outputs = [Decide(c.world.plan_of(self.own, j), f"{self.name}: candidate {j}")]
         if arg is not None:
-            out.append(self._backward_to_left(int(arg[j])))
+            out.append(_backward_to_left(c, int(arg[j])))
         return out
-
-    def _backward_to_left(self, choice: int) -> Send:
-        c = self.ctx
-        return Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=choice, attempt=c.attempt))
 
     def receive(self, msg: Message) -> Outputs:
         c = self.ctx
@@ -208,7 +209,7 @@ class ChainRound:
                 raise ValueError(f"chain_backward: choice {choice} outside 0..{self.own.size - 1}")
             out: Outputs = [Decide(c.world.plan_of(self.own, choice), f"{self.name}: candidate {choice}")]
             if not c.segment.first and self.arg is not None:
-                out.append(self._backward_to_left(int(self.arg[choice])))
+                out.append(_backward_to_left(c, int(self.arg[choice])))
             return out
         return []
 
@@ -251,8 +252,7 @@ class BestPathsRound:
             j = int(np.argmax(mu))
             out: Outputs = [Decide(self.kept[j], f"{self.name}: kept path {j}")]
             if self.arg is not None:
-                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]),
-                                                           attempt=c.attempt)))
+                out.append(_backward_to_left(c, int(self.arg[j])))
             return out
         samples = c.world.pack(self.kept)
         msg = ChainForward(**c.header(c.index + 1), origin=c.origin(), samples=samples, values=mu, attempt=c.attempt)
@@ -286,8 +286,7 @@ class BestPathsRound:
                 raise ValueError(f"chain_backward: choice {j} outside the kept set")
             out: Outputs = [Decide(self.kept[j], f"{self.name}: kept path {j}")]
             if not c.segment.first and self.arg is not None:
-                out.append(Send(c.index - 1, ChainBackward(**c.header(c.index - 1), choice=int(self.arg[j]),
-                                                           attempt=c.attempt)))
+                out.append(_backward_to_left(c, int(self.arg[j])))
             return out
         return []
 

@@ -31,12 +31,11 @@ from netsim.messages import (COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoi
                              encode)
 from netsim.transport import Transport
 
-from .protocol import AgentProtocol, Committed, WakeAt
+from .protocol import RELIABLE, AgentProtocol, Committed, WakeAt
 from .rounds import Send
 
 __all__ = ["AgentRunner", "RADIO_KINDS"]
 
-#: Kinds an agent accepts on its radio inbox.
 #: Protocol counters of refused input (reported with each commit, under ``rejected``).
 REJECTING_PROTOCOL_COUNTERS = ("not_neighbour", "wrong_mission", "buffer_full", "bad_contingency", "bad_rejoin")
 #: Protocol housekeeping that is normal on a lossy radio (reported apart: retransmitted
@@ -48,8 +47,8 @@ REPORTED_PROTOCOL_COUNTERS = REJECTING_PROTOCOL_COUNTERS + HOUSEKEEPING_COUNTERS
 #: Stages from here on are refused: the stage after them must still be encodable.
 MAX_STAGE = MAX_SEQ - 1
 
-RADIO_KINDS = frozenset({"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart", "ack", "beacon",
-                         "contingency_update"})
+#: Kinds an agent accepts on its radio inbox: the reliable ones and their acks.
+RADIO_KINDS = RELIABLE | {"ack"}
 
 
 class AgentRunner:

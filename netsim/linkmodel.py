@@ -302,7 +302,7 @@ class LinkModel:
             raise NetsimError(f"agent {src} cannot send a radio message to itself")
         if self._entries and (stage > self._clock[0] or now > self._clock[1]):
             self.tick(stage, now)
-        if self.distance(src, dst, stage) > self._limit:
+        if not self.in_range(src, dst, stage):
             verdict = _RANGE
         elif self._entries:
             verdict = self._apply_faults(src, dst, stage, now)

@@ -363,11 +363,6 @@ class Header(NamedTuple):
     seq: int
     mac: bytes | None = None
 
-    @property
-    def signed(self) -> bool:
-        """Whether the envelope carries a MAC (not whether it is valid: see :func:`verify`)."""
-        return self.mac is not None
-
 
 _HEADER_SPECS: dict[str, Spec] = {
     "sender": Int(lo=NETSIM, hi=MAX_AGENT),
@@ -692,7 +687,12 @@ def encode(msg: Message, key: bytes | None = None) -> bytes:
     if len(data) + (len(_BIN8_32) + MAC_BYTES - 1 if key is not None else 0) > MAX_MESSAGE_BYTES:
         raise MessageError(f"{msg.KIND}: encoding of {len(data)} bytes exceeds "
                            f"MAX_MESSAGE_BYTES={MAX_MESSAGE_BYTES}", "oversize")
-    return sign(data, key) if key is not None else data
+    if key is None:
+        return data
+    if not isinstance(key, (bytes, bytearray)) or not key:
+        raise MessageError("sign: key must be non-empty bytes")
+    # What sign() does, knowing the mac is nil: no need to unpack what was just packed.
+    return data[:-1] + _BIN8_32 + _mac(bytes(key), data)
 
 
 def _check_size(data: object) -> bytes:
@@ -835,6 +835,10 @@ def verify(data: bytes, key: bytes) -> bool:
 _STATS_CONTEXT = b"coopsearch/netsim-stats/v1\0"
 
 
+def _stats_mac(key: bytes, mission: str, body: str) -> bytes:
+    return _mac(bytes(key), _STATS_CONTEXT + mission.encode() + b"\0" + body.encode())
+
+
 def seal_stats(stats: Mapping[str, Any], mission: str, key: bytes | None) -> bytes:
     """The netsim's reply to ``netsim/stats``: the JSON, signed when there is a mission key.
 
@@ -845,8 +849,7 @@ def seal_stats(stats: Mapping[str, Any], mission: str, key: bytes | None) -> byt
     body = json.dumps(stats)
     if not key:
         return body.encode()
-    mac = _mac(bytes(key), _STATS_CONTEXT + mission.encode() + b"\0" + body.encode())
-    return json.dumps({"body": body, "mac": mac.hex()}).encode()
+    return json.dumps({"body": body, "mac": _stats_mac(key, mission, body).hex()}).encode()
 
 
 def open_stats(payload: bytes, mission: str, key: bytes | None) -> dict[str, Any]:
@@ -858,33 +861,27 @@ def open_stats(payload: bytes, mission: str, key: bytes | None) -> dict[str, Any
         If the reply is not JSON, or (with ``key``) not signed with it for ``mission``
         (reason ``"bad_mac"``).
     """
-    try:
-        outer = json.loads(payload)
-    except ValueError as exc:
-        raise MessageError(f"stats reply is not JSON: {exc}", "malformed") from exc
-    if not key:  # nothing to check against: take the body as it comes (signed or not)
-        if isinstance(outer, dict) and set(outer) == {"body", "mac"} and isinstance(outer["body"], str):
-            outer = _json_object(outer["body"])
-        if not isinstance(outer, dict):
-            raise MessageError("stats reply is not a JSON object", "malformed")
-        return outer
-    if not (isinstance(outer, dict) and isinstance(outer.get("body"), str) and isinstance(outer.get("mac"), str)):
-        raise MessageError("stats reply is not signed", "bad_mac")
-    body = outer["body"]
-    want = _mac(bytes(key), _STATS_CONTEXT + mission.encode() + b"\0" + body.encode())
-    try:
-        got = bytes.fromhex(outer["mac"])
-    except ValueError:
-        got = b""
-    if not hmac.compare_digest(want, got):
-        raise MessageError("stats reply: MAC does not verify", "bad_mac")
-    stats = _json_object(body)
+    outer = _json_value(payload)
+    if key:
+        if not (isinstance(outer, dict) and isinstance(outer.get("body"), str) and isinstance(outer.get("mac"), str)):
+            raise MessageError("stats reply is not signed", "bad_mac")
+        try:
+            got = bytes.fromhex(outer["mac"])
+        except ValueError:
+            got = b""
+        if not hmac.compare_digest(_stats_mac(key, mission, outer["body"]), got):
+            raise MessageError("stats reply: MAC does not verify", "bad_mac")
+        stats = _json_value(outer["body"])
+    elif isinstance(outer, dict) and set(outer) == {"body", "mac"} and isinstance(outer["body"], str):
+        stats = _json_value(outer["body"])  # nothing to check it against: take the body as it comes
+    else:
+        stats = outer
     if not isinstance(stats, dict):
         raise MessageError("stats reply is not a JSON object", "malformed")
     return stats
 
 
-def _json_object(text: str) -> Any:
+def _json_value(text: str | bytes) -> Any:
     try:
         return json.loads(text)
     except ValueError as exc:

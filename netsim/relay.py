@@ -32,7 +32,6 @@ import heapq
 import itertools
 import json
 import math
-import os
 import queue
 import signal
 import sys
@@ -47,6 +46,7 @@ from .errors import NetsimError
 from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
 from .messages import load_key, seal_stats
+from .stdin_watch import watch_stdin
 from .transport import NetsimCore
 from .zenoh_transport import open_session, router_config
 
@@ -269,15 +269,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     try:
         if args.watch_stdin:
-            def watch() -> None:
-                try:
-                    # os.read: a daemon thread blocked in the buffered reader holds its
-                    # lock at interpreter exit and the process aborts (SIGABRT).
-                    while os.read(sys.stdin.fileno(), 4096):
-                        pass
-                finally:
-                    stop.set()
-            threading.Thread(target=watch, name="stdin-watch", daemon=True).start()
+            watch_stdin(stop.set)
         print(f"READY {args.listen}", flush=True)
         while not stop.wait(0.5):
             pass

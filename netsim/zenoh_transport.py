@@ -421,24 +421,23 @@ def query_stats(session: zenoh.Session, mission: str, timeout: float = 2.0,
         If no netsim answers (authentically, with ``key``) within ``timeout``, or the reply
         is not JSON.
     """
+    selector = keys.netsim_stats(mission)
+    # With a key, hear every replier unconsolidated: a rogue must not hide the netsim.
+    extra = {"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE} if key else {}
+    refused: list[str] = []
     try:
-        # With a key, hear every replier unconsolidated: a rogue must not hide the netsim.
-        extra = ({"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE}
-                 if key else {})
-        replies = list(session.get(keys.netsim_stats(mission), timeout=timeout, **extra))
+        for reply in session.get(selector, timeout=timeout, **extra):  # as they arrive
+            if reply.ok is None:
+                continue
+            try:
+                return open_stats(reply.ok.payload.to_bytes(), mission, key)
+            except MessageError as exc:
+                if key is None:
+                    raise TransportError(str(exc)) from exc
+                refused.append(str(exc))
     except zenoh.ZError as exc:
         raise TransportError(f"stats query failed: {exc}") from exc
-    refused: list[str] = []
-    for reply in replies:
-        if reply.ok is None:
-            continue
-        try:
-            return open_stats(reply.ok.payload.to_bytes(), mission, key)
-        except MessageError as exc:
-            if key is None:
-                raise TransportError(str(exc)) from exc
-            refused.append(str(exc))
     if refused:
-        raise TransportError(f"no authentic netsim statistics on {keys.netsim_stats(mission)}: "
+        raise TransportError(f"no authentic netsim statistics on {selector}: "
                              f"{len(refused)} repl{'y' if len(refused) == 1 else 'ies'} refused ({refused[0]})")
-    raise TransportError(f"no netsim answered {keys.netsim_stats(mission)} within {timeout} s")
+    raise TransportError(f"no netsim answered {selector} within {timeout} s")
