@@ -88,23 +88,29 @@ def segments(records: list[StageRecord], n_agents: int) -> list[dict[str, Any]]:
 
 
 def plan_differences(
-    trajectory: np.ndarray, records: list[StageRecord], spec: LatticeSpec, field: Any, algorithm: str
+    trajectory: np.ndarray, records: list[StageRecord], spec: LatticeSpec, field: Any, algorithm: str,
+    reference: np.ndarray | None = None,
 ) -> list[dict[str, Any]]:
     """Stages where the flown step differs from the centralised plan *from the same state*.
 
     The fault-free centralised planner is re-run from the positions the team actually had
     at each stage (so one difference does not mark every later stage), and each
-    difference is explained from the stage record.
+    difference is explained from the stage record. ``reference`` (shape (S + 1, N)), the
+    centralised run's own trajectory, spares the re-run wherever the team stood where it
+    did: from the same state the planner takes the same step.
     """
     out = []
     traj = np.asarray(trajectory, dtype=np.int64)
     for k, rec in enumerate(records):
-        try:
-            ref = plan_lattice_with_fallback(spec, field.window(k, spec.lookahead), traj[k], algorithm)
-        except (InfeasibleError, ValueError) as exc:
-            out.append({"stage": k, "agents": [], "why": f"centralised planner: {exc}"})
-            continue
-        differ = [int(n) for n in np.flatnonzero(ref.paths[:, 0] != traj[k + 1])]
+        if reference is not None and k + 1 < len(reference) and np.array_equal(reference[k], traj[k]):
+            step = np.asarray(reference[k + 1])
+        else:
+            try:
+                step = plan_lattice_with_fallback(spec, field.window(k, spec.lookahead), traj[k], algorithm).paths[:, 0]
+            except (InfeasibleError, ValueError) as exc:
+                out.append({"stage": k, "agents": [], "why": f"centralised planner: {exc}"})
+                continue
+        differ = [int(n) for n in np.flatnonzero(step != traj[k + 1])]
         if differ:
             involved = sorted({m for n in differ for m in (n - 1, n, n + 1) if 0 <= m < traj.shape[1]})
             out.append({"stage": k, "agents": differ, "why": stage_cause(rec, involved)})

@@ -228,11 +228,11 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 def _demo_missions(scenario: Scenario, *, json_out: bool) -> dict:
     """Fly the demo scenario decentralised, one process per UAV, for each protocol."""
-    from .mission import run_mission
+    from .mission import PROTOCOL_ALGORITHMS, run_mission
 
     out = {}
     stages = scenario.mission.stages if scenario.mission is not None else 1
-    for alg in ("optimal", "best-leader", "best-paths"):
+    for alg in PROTOCOL_ALGORITHMS:
         bar = Progress(stages, label=f"mission {alg:<12}", enabled=None if not json_out else False)
         try:
             out[alg] = run_mission(scenario, alg, on_stage=lambda rec: bar.advance())

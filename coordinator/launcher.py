@@ -52,16 +52,14 @@ class Processes:
     ----------
     env : dict, optional
         Extra environment for every child (e.g. the mission key).
-    cwd : path, optional
     """
 
-    def __init__(self, env: dict[str, str] | None = None, cwd: str | Path | None = None) -> None:
+    def __init__(self, env: dict[str, str] | None = None) -> None:
         self.children: list[Child] = []
         self.env = {**os.environ, **(env or {})}
         # Children must import this project even when it is run from a checkout.
         root = str(Path(__file__).resolve().parent.parent)
         self.env["PYTHONPATH"] = os.pathsep.join(p for p in (root, self.env.get("PYTHONPATH", "")) if p)
-        self.cwd = cwd
 
     def spawn(self, name: str, module: str, args: Sequence[str], ready_line: str | None = None,
               timeout_s: float = 30.0) -> Child:
@@ -70,7 +68,7 @@ class Processes:
             proc = subprocess.Popen(
                 _python_cmd(module, [*args, "--watch-stdin"]),
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                env=self.env, cwd=self.cwd, text=True, bufsize=1,
+                env=self.env, text=True, bufsize=1,
             )
         except OSError as exc:
             raise LaunchError(f"cannot start {name}: {exc}") from exc
@@ -113,10 +111,6 @@ class Processes:
     def failed(self) -> list[Child]:
         """Children that have exited with a non-zero status."""
         return [c for c in self.children if c.proc.poll() not in (None, 0)]
-
-    def pids(self) -> list[int]:
-        """Pids of every child, in start order."""
-        return [c.pid for c in self.children]
 
     def stop(self, grace_s: float = 5.0) -> None:
         """Close every child's stdin, wait ``grace_s``, then terminate, then kill."""

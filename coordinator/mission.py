@@ -22,7 +22,7 @@ import numpy as np
 
 from netsim.errors import FaultError, NetsimError
 from netsim.faults import FaultSchedule
-from netsim.messages import load_key
+from netsim.messages import PROTOCOL_ALGORITHMS, load_key
 from netsim.transport import Node
 from planners import LatticeSpec
 from planners.lattice import save_spacing_pairs
@@ -39,7 +39,6 @@ from .stage_clock import StageClock, StageRecord
 
 __all__ = ["MissionReport", "run_mission", "MESSAGE_COUNTERS", "PROTOCOL_ALGORITHMS"]
 
-PROTOCOL_ALGORITHMS = ("optimal", "best-leader", "best-paths")
 MESSAGE_COUNTERS = ("sent", "delivered", "dropped_range", "dropped_fault", "bytes")
 
 
@@ -158,7 +157,8 @@ class MissionReport:
         """Against the fault-free centralised run: return ratio and the stages that differed, with why."""
         ref = self.centralised.team_return
         diffs = [] if self.spec is None else plan_differences(
-            self.trajectory, self.records, self.spec, self.lattice_field, self.algorithm)
+            self.trajectory, self.records, self.spec, self.lattice_field, self.algorithm,
+            reference=self.centralised.trajectory)
         return {
             "team_return_ratio": (self.team_return / ref) if ref != 0 else None,
             "plan_differences": diffs,
@@ -199,9 +199,13 @@ class MissionReport:
         }
 
 
-def _check(scenario: Scenario, algorithm: str, stages: int | None) -> int:
+def _check_algorithm(algorithm: str) -> None:
     if algorithm not in PROTOCOL_ALGORITHMS:
         raise CoordinatorError(f"algorithm: a mission runs one of {', '.join(PROTOCOL_ALGORITHMS)}, not {algorithm!r}")
+
+
+def _check(scenario: Scenario, algorithm: str, stages: int | None) -> int:
+    _check_algorithm(algorithm)
     if scenario.world != "lattice" or scenario.team is None or scenario.lattice is None:
         raise CoordinatorError(f"{scenario.source}: missions fly lattice scenarios")
     n_stages = scenario.mission.stages if stages is None else stages  # type: ignore[union-attr]
@@ -277,8 +281,7 @@ def run_mission(
     if scenario.world == "plane":
         from .plane_mission import run_plane_mission
 
-        if algorithm not in PROTOCOL_ALGORITHMS:
-            raise CoordinatorError(f"algorithm: a mission runs one of {', '.join(PROTOCOL_ALGORITHMS)}, not {algorithm!r}")
+        _check_algorithm(algorithm)
         if faults is not None:
             raise ScenarioError("fault schedules apply to lattice missions", source="command line", key="--faults")
         return run_plane_mission(  # type: ignore[return-value]
@@ -310,24 +313,38 @@ def run_mission(
         startup = 0.0
         coordinator_rejected = {}
     elif transport == "zenoh":
-        traj, records, netsim, processes, startup = _run_zenoh(
+        run = _run_zenoh(
             scenario, algorithm, n_stages, connect=connect, spawn=spawn, mission=mission, period_s=period_s,
             budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s,
             key_file=key_file, zenoh_config=zenoh_config, faults=faults, schedule=schedule, seed=seed,
         )
-        name = processes["mission"]
-        agents = [{"rejected": r} for r in processes.pop("_agent_rejected")]
-        coordinator_rejected = processes.pop("_coordinator_rejected")
+        traj, records, netsim, processes, startup = run.trajectory, run.records, run.netsim, run.processes, run.startup_s
+        name, coordinator_rejected = run.mission, run.coordinator_rejected
+        agents = [{"rejected": r} for r in run.agent_rejected]
     else:
         raise CoordinatorError(f"transport: expected 'zenoh' or 'memory', got {transport!r}")
     wall = time.monotonic() - t_start
     centralised = simulate(scenario, algorithm, stages=n_stages)
     returns = collected_returns(scenario.lattice.field, traj)
     return MissionReport(algorithm, transport, name, traj, returns, centralised, records, netsim,
-                         {k: v for k, v in processes.items() if k != "mission"}, startup, wall, agents,
+                         processes, startup, wall, agents,
                          spec=spec, lattice_field=scenario.lattice.field,
                          faults_file=None if faults is None else str(faults),
                          coordinator_rejected=coordinator_rejected)
+
+
+@dataclass
+class _ZenohRun:
+    """What :func:`_run_zenoh` flew: the report's pieces, and the refusals counted apart."""
+
+    trajectory: np.ndarray
+    records: list[StageRecord]
+    netsim: dict
+    processes: dict  # the report's "processes": netsim, agents, restarted, endpoint
+    startup_s: float
+    mission: str
+    agent_rejected: list[dict]
+    coordinator_rejected: dict
 
 
 def _run_zenoh(
@@ -347,7 +364,7 @@ def _run_zenoh(
     faults: str | Path | None = None,
     schedule: FaultSchedule | None = None,
     seed: int = 0,
-) -> tuple[np.ndarray, list[StageRecord], dict, dict, float]:
+) -> _ZenohRun:
     from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
     geometry = _team_geometry(scenario)
@@ -466,14 +483,12 @@ def _run_zenoh(
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
     if pair_dir is not None:
         shutil.rmtree(pair_dir, ignore_errors=True)
-    processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "mission": name,
-                 "endpoint": endpoint,
-                 "_agent_rejected": [clock.agent_rejected.get(i, {}) for i in range(n)],
-                 "_coordinator_rejected": dict(clock.rejected)}
+    processes = {"netsim": netsim_pid, "agents": agent_pids, "restarted": restarted, "endpoint": endpoint}
     traj = np.stack(clock.trajectory)
     if geometry.metric == "lateral":
         traj = np.rint(traj[:, :, 0]).astype(np.int64)
-    return traj, clock.records, netsim, processes, startup
+    return _ZenohRun(traj, clock.records, netsim, processes, startup, name,
+                     [clock.agent_rejected.get(i, {}) for i in range(n)], dict(clock.rejected))
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from netsim.messages import PROTOCOL_ALGORITHMS
+
 from .cli import Command, add_json_argument, positive_int
 from .errors import ScenarioError
 from .scenario import load_scenario
@@ -17,7 +19,7 @@ __all__ = ["COMMANDS"]
 
 def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO.toml", help="a lattice scenario (docs/formats.md)")
-    p.add_argument("--algorithm", "-a", choices=("optimal", "best-leader", "best-paths"), default="optimal",
+    p.add_argument("--algorithm", "-a", choices=PROTOCOL_ALGORITHMS, default="optimal",
                    help="protocol the agents run (default: %(default)s)")
     p.add_argument("--stages", type=positive_int, metavar="K", help="override [mission] stages")
     p.add_argument("--period", type=float, metavar="SECONDS", help="fixed stage period (default: as fast as possible)")

@@ -102,17 +102,8 @@ def run_plane_mission(scenario: Scenario, algorithm: str, *, transport: str = "z
         )
         records, netsim, processes, startup, name = result.records, result.netsim, {"netsim": None, "agents": []}, 0.0, "memory"
     elif transport == "zenoh":
-        keep = {k: kwargs[k] for k in ("connect", "spawn", "mission", "period_s", "budget_s", "on_stage",
-                                       "ready_timeout_s", "key_file", "zenoh_config", "seed") if k in kwargs}
-        keep.setdefault("connect", None)
-        keep.setdefault("spawn", True)
-        keep.setdefault("mission", None)
-        keep.setdefault("period_s", None)
-        keep.setdefault("budget_s", 5.0)
-        keep.setdefault("on_stage", None)
-        keep.setdefault("ready_timeout_s", 60.0)
-        _, records, netsim, processes, startup = _run_zenoh(scenario, algorithm, 1, **keep)
-        name = processes.pop("mission")
+        run = _run_zenoh(scenario, algorithm, 1, **kwargs)
+        records, netsim, processes, startup, name = run.records, run.netsim, run.processes, run.startup_s, run.mission
     else:
         raise CoordinatorError(f"transport: expected 'zenoh' or 'memory', got {transport!r}")
     wall = time.monotonic() - t0

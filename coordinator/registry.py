@@ -36,11 +36,11 @@ def runtime_dir() -> Path:
     return d
 
 
-def register(mission: str, endpoint: str, key: bytes | None, pid: int | None = None) -> Path:
+def register(mission: str, endpoint: str, key: bytes | None) -> Path:
     """Record a running mission; returns the file written."""
     validate_mission(mission)
     path = runtime_dir() / f"{mission}.json"
-    data = {"mission": mission, "endpoint": endpoint, "pid": pid or os.getpid(),
+    data = {"mission": mission, "endpoint": endpoint, "pid": os.getpid(),
             "key": None if key is None else key.hex()}
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:

@@ -133,14 +133,14 @@ class Table:
         """A string."""
         return self._checked(name, default, lambda v: isinstance(v, str), "a string")  # type: ignore[arg-type]
 
-    def integers(self, name: str, default: Any = MISSING, *, nonempty: bool = True) -> tuple[int, ...]:
-        """A list of integers, as a tuple."""
+    def integers(self, name: str, default: Any = MISSING) -> tuple[int, ...]:
+        """A non-empty list of integers, as a tuple."""
         value = self.get(name, default)
         if value is default and name not in self.data:
             return value
         if not isinstance(value, list) or not all(is_integer(v) for v in value):
             raise self.error(name, f"expected a list of integers, got {value!r}")
-        if nonempty and not value:
+        if not value:
             raise self.error(name, "must not be empty")
         return tuple(value)
 
