@@ -12,7 +12,13 @@ A stage, for one agent
    each chain neighbour. A link is *up* for the stage once the neighbour's beacon has
    arrived *and* our own beacon has been acknowledged, so both directions work; it is
    *down* if that has not happened within the probe time (``probe_fraction`` of the
-   stage budget) or the neighbour's liveliness token is gone.
+   stage budget) or the neighbour's liveliness token is gone. The beacons of stage
+   ``k + 1`` go out as soon as the agent commits stage ``k`` (unless the coordinator
+   said ``k`` is the final stage), not when ``k + 1`` starts: the exchange then runs
+   while the rest of the team finishes ``k``, and a stage usually starts with its links
+   decided, so planning begins at once. The netsim routes such an early beacon with the
+   positions of *its* stage (it holds it until both ends' telemetry for that stage is
+   in); the verdict is the same as if it had been sent at the start.
 2. **Planning.** Once both links are decided, the round of :mod:`agent.rounds` runs on
    this agent's segment (the agents between two down links). Planning messages that
    arrive earlier are held for it.
@@ -205,11 +211,17 @@ class AgentProtocol:
         self._known: dict[int, _Known] = {}
         self._told_left = True
         self.synced = synced
+        #: No stage follows the current one (the coordinator's StageStart says so).
+        self.final = False
+        # Links of stage ``_early_stage`` probed on committing the stage before it.
+        self._early: dict[int, tuple[_Link, Send]] = {}
+        self._early_stage: int | None = None
 
     # -- events --------------------------------------------------------------------------
 
-    def begin_stage(self, stage: int, now: float, budget_s: float) -> list[Output]:
-        """Start planning ``stage`` at ``now`` with ``budget_s`` seconds to commit."""
+    def begin_stage(self, stage: int, now: float, budget_s: float, final: bool = False) -> list[Output]:
+        """Start planning ``stage`` at ``now`` with ``budget_s`` seconds to commit
+        (``final``: no stage follows it)."""
         out: list[Output] = []
         if not self.synced:
             self.counters["unsynced_stage_start"] += 1
@@ -218,18 +230,28 @@ class AgentProtocol:
             self.counters["stale_stage_start"] += 1
             return out
         if not self.committed:
-            out += self._commit_contingency("superseded by the next stage")
+            out += self._commit_contingency("superseded by the next stage", now)
         deadline = now + budget_s
         self.stage, self.committed, self.attempt, self.round = stage, False, 0, None
         self._told_left = False
+        self.final = bool(final)
         self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
                                    max(1e-6, self.timing.retransmit_fraction * budget_s))
         self._seen = {k for k in self._seen if k[1] >= stage}
+        early = self._early if self._early_stage == stage else {}
+        self._early, self._early_stage = {}, None
         for peer, alive in self._alive.items():
-            link = st.links[peer] = _Link(peer, alive=alive)
             if not alive:
-                link.status = LINK_DOWN
+                st.links[peer] = _Link(peer, alive=False, status=LINK_DOWN)
+            elif peer in early:
+                # Probed on our last commit: the beacon is out (and maybe acknowledged).
+                link, send = early[peer]
+                st.links[peer] = link
+                if not link.acked:
+                    st.outbox[link.beacon_seq] = _Pending(send, now + st.retransmit_s)  # type: ignore[index]
+                    out.append(WakeAt(min(now + st.retransmit_s, deadline)))
             else:
+                link = st.links[peer] = _Link(peer)
                 beacon = Beacon(**self._header(peer), contingency=self.contingency)
                 link.beacon_seq = beacon.seq
                 out += self._send(Send(peer, beacon), now)
@@ -296,7 +318,7 @@ class AgentProtocol:
             link.status = LINK_DOWN
             return self._maybe_start(now)
         # Lost in the middle of planning: what it agreed to is unknowable; fly the contingency.
-        return self._commit_contingency(f"neighbour {index} lost mid-stage")
+        return self._commit_contingency(f"neighbour {index} lost mid-stage", now)
 
     def tick(self, now: float) -> list[Output]:
         """Timers: retransmissions, the probe time and the deadline."""
@@ -304,7 +326,7 @@ class AgentProtocol:
         if st is None or now >= st.deadline and self.committed:
             return []
         if now >= st.deadline:
-            return self._commit_contingency("deadline")
+            return self._commit_contingency("deadline", now)
         out: list[Output] = []
         if now >= st.probe_at and not self.committed:
             for link in st.links.values():
@@ -338,6 +360,7 @@ class AgentProtocol:
         self.position = np.asarray(position, dtype=np.float64).reshape(-1).copy()
         self.contingency = np.asarray(contingency, dtype=np.float64).copy()
         self._future = [m for m in self._future if m.stage >= stage]
+        self._early, self._early_stage = {}, None
         self.synced = True
         self.counters["rejoined"] += 1
         return True
@@ -365,6 +388,14 @@ class AgentProtocol:
 
     def _on_ack(self, msg: Ack, now: float) -> None:
         st = self.st
+        if st is not None and self._early_stage is not None and msg.stage == self._early_stage:
+            probe = self._early.get(msg.sender)
+            if probe is None or probe[0].beacon_seq != msg.acked_seq or probe[0].acked:
+                self.counters["duplicate_ack"] += 1
+                return
+            probe[0].acked = True
+            st.outbox.pop(msg.acked_seq, None)
+            return
         if st is None or msg.stage != st.stage:
             self.counters["stale_ack"] += 1
             return
@@ -460,14 +491,14 @@ class AgentProtocol:
             return []
         seg = self._segment()
         if seg.first and seg.last and seg.fixed is not None:
-            return self._commit(seg.fixed, True, "isolated: contingency")
+            return self._commit(seg.fixed, True, "isolated: contingency", now)
         try:
             self.round = make_round(self.algorithm, self._context(seg))
             out = self._apply(self.round.start(), now)
         except (ValueError, IndexError) as exc:
             # E.g. a stage beyond what the sensor can see: nothing to plan with.
             self.counters[f"cannot_plan:{type(exc).__name__}"] += 1
-            return self._commit_contingency(f"cannot plan: {exc}")
+            return self._commit_contingency(f"cannot plan: {exc}", now)
         held, st.held = st.held, []
         for msg in held:
             if self.committed:
@@ -495,7 +526,7 @@ class AgentProtocol:
                     self._told_left = True
                 out += self._send(o, now)
             elif isinstance(o, Decide):
-                out += self._commit(o.plan, False, o.detail)
+                out += self._commit(o.plan, False, o.detail, now)
             elif isinstance(o, Fallback):
                 if self.attempt > 0:
                     continue  # the exact optimum failed too: the deadline flies the contingency
@@ -517,7 +548,7 @@ class AgentProtocol:
         msg = ContingencyUpdate(**self._header(self.index - 1), contingency=self.contingency)
         return self._send(Send(self.index - 1, msg), now)
 
-    def _commit(self, plan: np.ndarray, contingency: bool, detail: str) -> list[Output]:
+    def _commit(self, plan: np.ndarray, contingency: bool, detail: str, now: float) -> list[Output]:
         if self.committed:
             return []
         plan = np.asarray(plan, dtype=np.float64)
@@ -527,11 +558,31 @@ class AgentProtocol:
         self.contingency = self.world.roll(plan, 1)
         if contingency:
             self.counters["contingency"] += 1
-        return [Committed(self.stage, plan, contingency, detail, self.attempt,
-                          self._link_view(self.index - 1), self._link_view(self.index + 1))]
+        out: list[Output] = [Committed(self.stage, plan, contingency, detail, self.attempt,
+                                       self._link_view(self.index - 1), self._link_view(self.index + 1))]
+        return out + self._probe_next(now)
 
-    def _commit_contingency(self, why: str) -> list[Output]:
-        out = self._commit(self.contingency, True, f"contingency ({why})")
+    def _probe_next(self, now: float) -> list[Output]:
+        """Beacons of the next stage, sent on committing this one (see the module docstring).
+        Retransmitted from this stage's outbox until acknowledged; :meth:`begin_stage`
+        takes them over."""
+        st = self.st
+        if self.final or st is None:
+            return []
+        out: list[Output] = []
+        self._early, self._early_stage = {}, self.stage + 1
+        for peer, alive in self._alive.items():
+            if alive:
+                header = self._header(peer)
+                header["stage"] = self.stage + 1
+                send = Send(peer, Beacon(**header, contingency=self.contingency))
+                beacon = send.message
+                self._early[peer] = (_Link(peer, beacon_seq=beacon.seq), send)
+                out += self._send(send, now)
+        return out
+
+    def _commit_contingency(self, why: str, now: float) -> list[Output]:
+        out = self._commit(self.contingency, True, f"contingency ({why})", now)
         if out and not self._told_left and self.st is not None:
-            out += self._tell_left(self.st.deadline if self.st.deadline != float("inf") else 0.0)
+            out += self._tell_left(now)
         return out

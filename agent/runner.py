@@ -131,7 +131,8 @@ class AgentRunner:
                 self.rejected["stage_out_of_range"] += 1  # no next stage could be numbered
             elif isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
-                self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s), now)
+                self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s, msg.final),
+                           now)
             elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
                 p = self.protocol
                 if msg.recipient == p.index and p.rejoin(msg.stage, msg.position, msg.contingency):
@@ -184,10 +185,12 @@ class AgentRunner:
 
     @staticmethod
     def _urgency(o: object) -> int:
-        """Planning messages first (a neighbour waits on them), then the commit, then acks."""
+        """Planning messages first (a neighbour waits on them), then the next stage's link
+        probes, then the commit, then acks."""
         if isinstance(o, Send):
-            return 2 if o.message.KIND == "ack" else 0
-        return 1
+            kind = o.message.KIND
+            return 3 if kind == "ack" else 1 if kind == "beacon" else 0
+        return 2
 
     def _emit(self, outputs: list, now: float) -> None:
         assert self.transport is not None

@@ -192,7 +192,7 @@ class StageClock:
         now = self.transport.now()
         self.current = StageRecord(k, now, events=list(events))
         msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,
-                         algorithm=self.algorithm)
+                         algorithm=self.algorithm, final=k + 1 >= self.stages)
         self.transport.publish("stage", encode(msg, self.key))
         self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
 

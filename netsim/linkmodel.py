@@ -175,6 +175,11 @@ class LinkModel:
         k = bisect.bisect_right(hist, stage, key=lambda e: e[0])
         return hist[max(k - 1, 0)][1]
 
+    def latest_stage(self, agent: int) -> int | None:
+        """The stage of the newest position recorded for ``agent`` (None if none is)."""
+        hist = self._pos[self._check_agent(agent)]
+        return hist[-1][0] if hist else None
+
     def distance(self, a: int, b: int, stage: int | None = None) -> float:
         """Distance between two agents at ``stage`` under the metric (``inf`` if unknown)."""
         pa, pb = self.position(a, stage), self.position(b, stage)
@@ -269,8 +274,10 @@ class LinkModel:
             elif isinstance(f, Reorder):
                 rng = self._rng(src, dst)
                 if f.p > 0.0 and rng.random() < f.p:
-                    delay += f.max_delay_s * rng.random()
-                    effects.append((e, "delayed"))
+                    extra = f.max_delay_s * rng.random()
+                    if extra > 0.0:  # a hold of 0 s (max_delay_s = 0) delays nothing
+                        delay += extra
+                        effects.append((e, "delayed"))
             elif isinstance(f, Duplicate):
                 if f.p > 0.0 and self._rng(src, dst).random() < f.p and dup_gap is None:
                     dup_gap = f.gap_s

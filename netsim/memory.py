@@ -220,12 +220,14 @@ class MemoryNetwork:
 
     def _publish_at_router(self, node: Node, channel: str, payload: bytes) -> None:
         if channel == "telemetry":
-            self.core.on_telemetry(node.id, payload)
+            self.core.on_telemetry(node.id, payload, self._now)
         elif channel == "stage":
             self.core.on_stage(payload, self._now)
         elif channel == "fault":
             self.core.on_fault(payload, self._now)
             return  # only the netsim listens to faults
+        for delay, dst, held in self.core.take_released():
+            self.call_later(self.latency + delay, self._deliver, Node.agent(dst), "radio", held)
         self._fanout(channel, payload)
 
 

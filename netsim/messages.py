@@ -1,7 +1,8 @@
 """Wire messages: the one module that defines what travels between processes.
 
 Every message is a frozen dataclass validated on construction and on decode. On the wire it is
-one msgpack array (``WIRE_VERSION = 2``; 2 replaced ``leader_decision`` by ``leader_sums``)::
+one msgpack array (``WIRE_VERSION = 3``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
+``final`` to ``stage_start``)::
 
     [version, kind, mission, sender, recipient, stage, seq, body, mac]
 
@@ -85,7 +86,7 @@ __all__ = [
     "load_key",
 ]
 
-WIRE_VERSION = 2
+WIRE_VERSION = 3
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 MAX_AGENT = 4095
 MAX_SEQ = 2**63 - 1
@@ -485,6 +486,8 @@ class StageStart(Message):
     deadline_s: float = spec(Float(lo=0.0))
     # The protocol of this stage: every agent runs what the coordinator names.
     algorithm: str = spec(Str(16, choices=PROTOCOL_ALGORITHMS), "optimal")
+    # No stage follows: on committing, agents do not probe the next stage's links.
+    final: bool = spec(Bool(), False)
 
 
 @register
@@ -594,8 +597,9 @@ class Restart(Message):
 @register
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Beacon(Message):
-    """Agent -> neighbour at the start of each stage: link sensing, and the contingency
-    ``(L, D)`` the sender flies if the stage fails (acknowledged with :class:`Ack`)."""
+    """Agent -> neighbour: link sensing for ``stage``, and the contingency ``(L, D)`` the
+    sender flies if the stage fails (acknowledged with :class:`Ack`). Sent as soon as the
+    sender has committed the stage before (or at the start of ``stage``)."""
 
     KIND: ClassVar[str] = "beacon"
     contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))

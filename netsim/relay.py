@@ -145,23 +145,30 @@ class Relay:
                 core._reject("sender_mismatch")
                 return
             for delay, dst in core.on_radio(sender, payload, t):
-                if delay <= 0.0:
-                    self._rx[dst].put(payload)
-                    self.forwarded += 1
-                else:
-                    heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
-                    self._wake.put(None)  # the worker recomputes its next due time
+                self._forward(dst, payload, delay, t)
         elif kind == "telemetry":
             try:
-                core.on_telemetry(keys.last_id(key), payload)
+                core.on_telemetry(keys.last_id(key), payload, t)
             except NetsimError:
                 core._reject("telemetry")
+            for delay, dst, held in core.take_released():
+                self._forward(dst, held, delay, t)
         elif kind == "stage":
             core.on_stage(payload, t)
+            for delay, dst, held in core.take_released():
+                self._forward(dst, held, delay, t)
         elif kind == "fault":
             err = core.on_fault(payload, t)
             if err:
                 print(f"netsim: fault command refused: {err}", file=sys.stderr)
+
+    def _forward(self, dst: int, payload: bytes, delay: float, t: float) -> None:
+        if delay <= 0.0:
+            self._rx[dst].put(payload)
+            self.forwarded += 1
+        else:
+            heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
+            self._wake.put(None)  # the worker recomputes its next due time
 
     def _process(self, item: tuple[str, str, bytes, float] | None) -> None:
         """Handle one inbound item (None: none) and deliver the delayed copies now due.

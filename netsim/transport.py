@@ -183,6 +183,12 @@ class NetsimCore:
         self.commands: list[dict[str, Any]] = []
         # Radio messages accepted for routing, by stage and kind (protocol accounting).
         self.kinds: dict[int, dict[str, int]] = {}
+        #: Latest stage started (StageStart seen), -1 before the first.
+        self.stage_clock = -1
+        # Messages of the next stage sent before an end's position for it is known (see
+        # on_radio), and copies released since the caller last took them.
+        self._held: list[tuple[int, int, int, bytes]] = []
+        self._released: list[tuple[float, int, bytes]] = []
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -226,12 +232,56 @@ class NetsimCore:
         now = self.mission_time(t)
         out = []
         for dst in dsts:
+            if self._early(tx_sender, dst, h.stage) and len(self._held) < self.max_held:
+                self._held.append((h.stage, tx_sender, dst, payload))
+                continue
             for d in self.link.route(tx_sender, dst, h.stage, now, len(payload)).delays:
                 out.append((d, dst))
         return out
 
-    def on_telemetry(self, tx_agent: int, payload: bytes) -> Telemetry | None:
-        """Record the position in a telemetry message from ``telemetry/<tx_agent>``."""
+    @property
+    def max_held(self) -> int:
+        """Early messages held at most (beyond, they are routed at once)."""
+        return 8 * self.link.n_agents + 256
+
+    def _early(self, src: int, dst: int, stage: int) -> bool:
+        """Whether a message of ``stage`` must wait: it belongs to the stage after the
+        current one, and an end's position for that stage is not known yet.
+
+        Agents probe the next stage's links as soon as they commit (see
+        :mod:`agent.protocol`), when a neighbour may not have committed, so its position
+        for that stage is still unknown. The radio range of a message is that of *its*
+        stage, so it waits for the position (the telemetry of the commit) or the stage's
+        start, whichever comes first.
+        """
+        if self.stage_clock < 0 or stage != self.stage_clock + 1:
+            return False
+        a, b = self.link.latest_stage(src), self.link.latest_stage(dst)
+        return a is None or b is None or a < stage or b < stage
+
+    def _release(self, t: float) -> None:
+        if not self._held:
+            return
+        now = self.mission_time(t)
+        keep = []
+        for entry in self._held:
+            stage, src, dst, payload = entry
+            if stage > self.stage_clock and self._early(src, dst, stage):
+                keep.append(entry)
+                continue
+            for d in self.link.route(src, dst, stage, now, len(payload)).delays:
+                self._released.append((d, dst, payload))
+        self._held = keep
+
+    def take_released(self) -> list[tuple[float, int, bytes]]:
+        """Copies of held messages that became routable, as ``(delay, dst, payload)``:
+        call after :meth:`on_telemetry` and :meth:`on_stage` and deliver them."""
+        out, self._released = self._released, []
+        return out
+
+    def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Telemetry | None:
+        """Record the position in a telemetry message from ``telemetry/<tx_agent>`` (at
+        time ``t``); held messages it makes routable go to :meth:`take_released`."""
         try:
             msg = decode(payload, self.key)
         except MessageError as exc:
@@ -250,10 +300,12 @@ class NetsimCore:
         except NetsimError:
             self._reject("telemetry")
             return None
+        self._release(t)
         return msg
 
     def on_stage(self, payload: bytes, t: float) -> None:
-        """Observe coordinator traffic on ``control/stage``: start the mission clock."""
+        """Observe coordinator traffic on ``control/stage``: start the mission clock, and
+        release the held messages of a stage that starts (see :meth:`take_released`)."""
         try:
             h = peek_header(payload)
         except MessageError:
@@ -264,6 +316,8 @@ class NetsimCore:
             if self.t0 is None:
                 self.t0 = t
             self.link.tick(h.stage, self.mission_time(t))
+            self.stage_clock = max(self.stage_clock, h.stage)
+            self._release(t)  # the stage has begun: route with the positions known
 
     def on_fault(self, payload: bytes, t: float) -> str | None:
         """Apply a live :class:`FaultCommand`; returns an error text if it was refused."""

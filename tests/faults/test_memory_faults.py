@@ -18,7 +18,7 @@ Thousands of stages (N = 2..8, L = 1..4, every protocol) through
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, defaultdict, deque
 
 import numpy as np
 import pytest
@@ -142,10 +142,18 @@ def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None
     assert inst.netsim == ref.netsim
     stats = ref.netsim
 
-    # 1. The link model routed exactly what the agents sent, in order (one hop, FIFO).
+    # 1. The link model routed exactly what the agents sent, in order on every link and stage
+    #    (one hop, FIFO; holding a next-stage message until its positions are known only lets
+    #    messages of other links or stages overtake it).
     assert len(inst.verdicts) == len(inst.log.sent)
-    for (stage, src, dst, _), (s_stage, _kind, s_src, s_dst) in zip(inst.verdicts, inst.log.sent):
-        assert (stage, src, dst) == (s_stage, s_src, s_dst)
+    queues: dict[tuple[int, int, int], deque] = defaultdict(deque)
+    for stage, kind, src, dst in inst.log.sent:
+        queues[(stage, src, dst)].append(kind)
+    paired = []
+    for stage, src, dst, v in inst.verdicts:
+        assert queues[(stage, src, dst)], f"routed more than was sent on {src}->{dst} in stage {stage}"
+        paired.append((stage, queues[(stage, src, dst)].popleft(), src, dst, v))
+    assert not any(queues.values())
     sent_kinds: dict[str, Counter] = {}
     for stage, kind, _src, _dst in inst.log.sent:
         sent_kinds.setdefault(str(stage), Counter())[kind] += 1
@@ -169,7 +177,7 @@ def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None
 
     # 3. Every delivered copy reached the recipient's handler, unless the recipient was dead.
     copies: Counter = Counter()
-    for (stage, src, dst, v), (_s, kind, _a, _b) in zip(inst.verdicts, inst.log.sent):
+    for stage, kind, src, dst, v in paired:
         copies[(stage, kind, src, dst)] += len(v.delays)
     crashed = {f["agent"] for f in case.faults if f["kind"] == "crash"}
     for key in copies.keys() | inst.log.received.keys():
