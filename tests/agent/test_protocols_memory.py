@@ -73,8 +73,33 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 assert kinds["ack"] == planning + kinds["beacon"] + updates
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
                 assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates)
+        # After the final stage nobody probes a stage that will not come.
+        assert set(result.netsim["kinds"]["per_stage"]) == {str(k) for k in range(stages)}, f"seed {seed}"
     if algorithm == "optimal":
         assert fallbacks == 0
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
+def test_links_are_probed_while_the_previous_stage_ends(algorithm: str) -> None:
+    """Beacons of stage k+1 go out on committing k, so from stage 1 on a stage takes only
+    its planning hops: StageStart, 2(N-1) hops along the chain, the commit (one hop each in
+    virtual time). Stage 0 has nothing to probe early with and pays the beacon round trip."""
+    latency = 1e-3  # of each leg: a hop (sender, router, recipient) takes two
+    hop = 2 * latency
+    for seed in range(12):
+        spec, field, pos, stages = random_mission(seed)
+        n = pos.shape[0]
+        if n < 3:
+            continue
+        result = run_lattice_memory_mission(
+            spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm,
+            stages=stages, comm_range=spec.max_separation, latency_s=latency,
+        )
+        if any(a["counters"].get("fallback", 0) for a in result.agents):
+            continue
+        lat = [(r.last_commit_at - r.started_at) / hop for r in result.records]
+        assert lat[0] == pytest.approx(2 * (n - 1) + 4), f"seed {seed}: {lat}"
+        assert lat[1:] == pytest.approx([2 * (n - 1) + 2] * (stages - 1)), f"seed {seed}: {lat}"
 
 
 def test_fallback_round_matches_centralised_fallback() -> None:

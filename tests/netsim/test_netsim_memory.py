@@ -359,3 +359,72 @@ def test_reported_counts_equal_link_model_decisions_under_random_faults(faults, 
     effects = sum(f["dropped"] for f in s["faults"])
     assert effects == tot["dropped_fault"]
     json.dumps(s)
+
+
+def _core(n: int = 2, comm_range: float = 2.0):
+    from netsim.transport import NetsimCore
+    return NetsimCore(MISSION, LinkModel(n, comm_range, "lateral"))
+
+
+def _at(i: int, x: float, stage: int) -> bytes:
+    return m.encode(m.Telemetry(mission=MISSION, sender=i, stage=stage, position=[float(x)]))
+
+
+def _start(stage: int) -> bytes:
+    return m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR, stage=stage, deadline_s=1.0))
+
+
+def test_a_next_stage_message_waits_for_the_positions_of_its_stage():
+    """An early link probe (stage k+1, sent on committing k) is routed with the stage-(k+1)
+    positions: held until both ends' telemetry for k+1 is in, then judged by it."""
+    core = _core()
+    core.on_telemetry(0, _at(0, 0.0, 0), 0.0)
+    core.on_telemetry(1, _at(1, 1.0, 0), 0.0)
+    core.on_stage(_start(0), 0.0)
+    assert core.on_radio(0, ack(0, 1, stage=0), 0.1) == [(0.0, 1)]  # its stage: at once
+    core.on_telemetry(0, _at(0, 0.0, 1), 0.2)  # agent 0 committed stage 0, agent 1 not yet
+    assert core.on_radio(0, ack(0, 1, stage=1, seq=1), 0.3) == []  # held: 1's stage-1 place unknown
+    assert core.on_radio(0, ack(0, 1, stage=2, seq=2), 0.3) == [(0.0, 1)]  # not the next stage: as before
+    assert core.take_released() == []
+    core.on_telemetry(1, _at(1, 5.0, 1), 0.4)  # now out of range in stage 1
+    assert core.take_released() == []  # routed, and dropped for range
+    s = core.stats()
+    assert s["per_stage"]["1"]["dropped_range"] == 1 and s["per_stage"]["1"]["sent"] == 1
+    assert s["kinds"]["per_stage"]["1"] == {"ack": 1}
+    # In range: released, in the order sent, once the late end's telemetry arrives.
+    core.on_telemetry(0, _at(0, 5.0, 2), 0.5)
+    core.on_stage(_start(1), 0.6)
+    held = [ack(0, 1, stage=2, seq=3), ack(0, 1, stage=2, seq=4)]
+    assert [core.on_radio(0, p, 0.7) for p in held] == [[], []]
+    core.on_telemetry(1, _at(1, 6.0, 2), 0.8)
+    assert core.take_released() == [(0.0, 1, held[0]), (0.0, 1, held[1])]
+
+
+def test_held_messages_go_at_the_start_of_their_stage():
+    """A neighbour that never reports its next position (it crashed, or is late) does not
+    keep a message forever: the stage's start routes it with the positions known."""
+    core = _core()
+    for i in (0, 1):
+        core.on_telemetry(i, _at(i, float(i), 0), 0.0)
+    core.on_stage(_start(0), 0.0)
+    core.on_telemetry(0, _at(0, 0.0, 1), 0.1)
+    p = ack(0, 1, stage=1, seq=1)
+    assert core.on_radio(0, p, 0.2) == []
+    core.on_stage(_start(1), 0.3)
+    assert core.take_released() == [(0.0, 1, p)]  # agent 1 still at 1.0: in range
+
+
+def test_the_memory_network_delivers_held_messages():
+    t = Team([0, 1], comm_range=10)
+    core = t.net.core
+    core.on_stage(_start(0), 0.0)
+    t.agents[0].publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=0, stage=1,
+                                                          position=[0.0, 0.0])))
+    t.net.run_until_idle()
+    t.agents[0].send_radio(1, ack(0, 1, stage=1))
+    t.net.run_until_idle()
+    assert t.radio() == []
+    t.agents[1].publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=1, stage=1,
+                                                          position=[1.0, 0.0])))
+    t.net.run_until_idle()
+    assert len(t.radio()) == 1
