@@ -26,9 +26,15 @@ A stage, for one agent
    unexecuted rest of the last committed plan, then straight flight (``u = 0``).
 
 Reliability. Beacons and planning messages are retransmitted every
-``retransmit_fraction`` of the budget until acknowledged (:class:`Ack`) or the stage
-ends; the receiver acknowledges every copy and processes one (duplicates are dropped by
-sender, stage and sequence number). A message of a *later* stage is held (bounded)
+``retransmit_fraction`` of the budget until acknowledged or the stage ends; the receiver
+processes one copy (duplicates are dropped by sender, stage and sequence number) and
+acknowledges with an :class:`Ack`, except where the chain protocols' next message already
+says it arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers,
+and the next stage's beacon from the left neighbour acknowledges its :class:`ChainBackward`
+(so a fault-free link carries 5 messages a stage there instead of 8). A retransmitted copy
+of either is acknowledged explicitly at once (its sender is waiting longer than a chain
+round trip), and so is a backward that does not make its receiver probe the next stage
+(the final stage, or a late one). A message of a *later* stage is held (bounded)
 until that stage starts; of an *earlier* stage it is dropped and counted (``stale``);
 so are messages not addressed to this agent or not from a chain neighbour.
 
@@ -50,7 +56,7 @@ import numpy as np
 
 import dataclasses
 
-from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Message, Restart
+from netsim.messages import Ack, Beacon, ChainBackward, ChainForward, ContingencyUpdate, Message, Restart
 
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
@@ -275,32 +281,69 @@ class AgentProtocol:
         if isinstance(msg, Ack):
             self._on_ack(msg, now)
             return self._maybe_start(now)
+        self._implied_ack(msg)
         late_info = isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.stage < self.stage
         if late_info and msg.contingency is not None:
             # What a neighbour flies next stays true after our stage moved on (it may be
             # all we will know of it if the link now goes down).
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
+        key = (msg.sender, msg.stage, msg.seq)
+        first = key not in self._seen
         if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
             ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
                       seq=next(self._seq), acked_seq=msg.seq)
             out.append(Send(msg.sender, ack))
-            self.counters["sent_ack"] += 1
-        key = (msg.sender, msg.stage, msg.seq)
-        if key in self._seen:
+        if not first:
             self.counters["duplicate"] += 1
-            return out
+            return self._count_acks(out)
         if msg.stage < self.stage:
             self.counters["stale"] += 1
-            return out
+            return self._count_acks(out)
         self._seen.add(key)
         if msg.stage > self.stage:
             if len(self._future) >= MAX_BUFFERED:
                 self.counters["buffer_full"] += 1
-                return out
+                return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
-            return out
-        return out + self._dispatch(msg, now)
+            return self._count_acks(out)
+        result = self._dispatch(msg, now)
+        if out and self._acked_by(msg, result):
+            out = []  # the answer acknowledges it
+        return self._count_acks(out) + result
+
+    def _count_acks(self, out: list[Output]) -> list[Output]:
+        self.counters["sent_ack"] += len(out)
+        return out
+
+    def _acked_by(self, msg: Message, result: list[Output]) -> bool:
+        """Whether the outputs of handling ``msg`` (a first copy, of this stage) tell its
+        sender that it arrived, so no :class:`Ack` is needed."""
+        if isinstance(msg, ChainForward):
+            return True  # answered by our ChainBackward; a retransmitted copy is acked at once
+        if isinstance(msg, ChainBackward):
+            return any(isinstance(o, Send) and o.recipient == msg.sender and isinstance(o.message, Beacon)
+                       and o.message.stage == msg.stage + 1 for o in result)
+        return False
+
+    def _implied_ack(self, msg: Message) -> None:
+        """The acknowledgement a chain message carries for one of ours (see the module docstring)."""
+        st = self.st
+        if st is None:
+            return
+        attempt: int | None
+        if isinstance(msg, ChainBackward):  # answers our forward of its stage and attempt
+            kind, stage, attempt = "chain_forward", msg.stage, msg.attempt
+        elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
+            kind, stage, attempt = "chain_backward", msg.stage - 1, None
+        else:
+            return
+        for seq, p in list(st.outbox.items()):
+            m = p.send.message
+            if p.send.recipient == msg.sender and m.KIND == kind and m.stage == stage \
+                    and (attempt is None or getattr(m, "attempt", 0) == attempt):
+                del st.outbox[seq]
+                self.counters["implied_ack"] += 1
 
     def peer(self, index: int, alive: bool, now: float) -> list[Output]:
         """A chain neighbour's liveliness changed (its process died or came back)."""

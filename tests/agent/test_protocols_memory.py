@@ -69,10 +69,16 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 updates = kinds.get("contingency_update", 0)
                 assert kinds["beacon"] == 2 * (n - 1)
                 assert updates == (n - 1 if algorithm == "best-leader" else 0)
-                # Every reliable message is acknowledged exactly once.
-                assert kinds["ack"] == planning + kinds["beacon"] + updates
+                # Every reliable message is acknowledged exactly once, by an Ack or, in the
+                # chain rounds, by the answer: the backward acknowledges the forward, and the
+                # next stage's beacon the backward (no beacon follows the final stage).
+                implied = 0
+                if algorithm != "best-leader":
+                    implied = (n - 1) * (2 if k < stages - 1 else 1)
+                assert kinds["ack"] == planning + kinds["beacon"] + updates - implied, f"seed {seed} stage {k}"
+                assert sum(a["counters"].get("implied_ack", 0) for a in result.agents) >= implied
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
-                assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates)
+                assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates) - implied
         # After the final stage nobody probes a stage that will not come.
         assert set(result.netsim["kinds"]["per_stage"]) == {str(k) for k in range(stages)}, f"seed {seed}"
     if algorithm == "optimal":

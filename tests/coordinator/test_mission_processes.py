@@ -9,7 +9,7 @@ failing test left behind.
 Fault-free missions run with a long ``--deadline`` (the retransmission interval is 1 % of it),
 so no message is retransmitted and the radio counts are exact: each stage must send what the
 identical protocol code sends on the in-memory network, which is at least the documented
-beacons and planning messages, each acknowledged; and the netsim's per-kind counts
+beacons and planning messages, each acknowledged (by an Ack or the chain's answer); and the netsim's per-kind counts
 (``messages_by_kind``) must show exactly the documented planning messages per stage:
 2(N-1) for the chain protocols, 4(N-1) for best leader.
 """
@@ -168,9 +168,12 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
     assert len(per) == stages
     kinds, per_link = PLANNING[algorithm]
     planning = per_link * (n - 1)
-    floor = 2 * (2 * (n - 1) + planning)  # beacons both ways and the round, each acknowledged
     mem = memory["messages"]["per_stage"]
     for k, s in enumerate(per):
+        # Beacons both ways and the round, each acknowledged; in the chain rounds the backward
+        # acknowledges the forward, and the next stage's beacon the backward.
+        implied = 0 if algorithm == "best-leader" else (n - 1) * (2 if k < stages - 1 else 1)
+        floor = 2 * (2 * (n - 1) + planning) - implied
         assert s["dropped_range"] == 0 and s["dropped_fault"] == 0, (k, s)
         assert s["delivered"] == s["sent"], (k, s)
         assert s["bytes"] > 0, (k, s)
