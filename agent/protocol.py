@@ -31,7 +31,8 @@ processes one copy (duplicates are dropped by sender, stage and sequence number)
 acknowledges with an :class:`Ack`, except where the chain protocols' next message already
 says it arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers,
 and the next stage's beacon from the left neighbour acknowledges its :class:`ChainBackward`
-(so a fault-free link carries 5 messages a stage there instead of 8). A retransmitted copy
+(so a fault-free link carries 6 messages a stage there instead of 8: two beacons,
+ their two acks, the forward and the backward). A retransmitted copy
 of either is acknowledged explicitly at once (its sender is waiting longer than a chain
 round trip), and so is a backward that does not make its receiver probe the next stage
 (the final stage, or a late one). A message of a *later* stage is held (bounded)
