@@ -13,7 +13,7 @@ A benchmark module provides
 
 from __future__ import annotations
 
-__all__ = ["BENCHMARKS"]
+__all__ = ["BENCHMARKS", "table"]
 
 #: name -> importable module (imported only when that benchmark runs).
 BENCHMARKS: dict[str, str] = {
@@ -22,3 +22,12 @@ BENCHMARKS: dict[str, str] = {
     "distributed": "bench.distributed",
     "faults": "bench.faults",
 }
+
+
+def table(headers: list[str], rows: list[list[str]]) -> str:
+    """Rows under headers and a rule: the first column left-aligned, numbers right-aligned."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths))
+    sep = "  ".join("-" * w for w in widths)
+    body = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
+    return "\n".join([line, sep, *body])

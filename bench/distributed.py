@@ -38,6 +38,8 @@ every section, and all timings are medians over stages, not best-of runs.
 
 from __future__ import annotations
 
+from bench import table
+
 import os
 import re
 import statistics
@@ -462,14 +464,6 @@ def run(quick: bool = False) -> dict[str, Any]:
     return {"goals": GOALS, "cpus": os.cpu_count(), "hop": hop, "latency": latency, "scaling": scaling}
 
 
-def _table(headers: list[str], rows: list[list[str]]) -> str:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths))
-    sep = "  ".join("-" * w for w in widths)
-    body = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
-    return "\n".join([line, sep, *body])
-
-
 def _ms(s: float | None) -> str:
     return "-" if s is None else f"{s * 1e3:.1f}"
 
@@ -492,7 +486,7 @@ def render(result: dict[str, Any]) -> str:
             f"{s['ratio_from_stage_1']:.1f}x", _goal(s["ratio_all"] <= g["latency_ratio"]),
             str(s["slow_stages"]), str(r["retransmit_stages"]), "yes" if r["matches_centralised"] else "NO",
         ])
-    out.append(_table(["protocol", "stage 0 ms", "median ms", "median>=1 ms", "p90 ms", "centralised ms",
+    out.append(table(["protocol", "stage 0 ms", "median ms", "median>=1 ms", "p90 ms", "centralised ms",
                        "ratio", "ratio>=1", f"<= {g['latency_ratio']:g}x", "slow stages (>3x median)",
                        "retransmit stages", "matches"], rows))
     cpu_rows = [[r["algorithm"], *(f"{1e3 * r['cpu_s_per_stage'].get(k, 0.0):.1f}"
@@ -501,7 +495,7 @@ def render(result: dict[str, Any]) -> str:
     if cpu_rows:
         w = lat["runs"][0]["cpu_s_per_stage"]["stages"]
         out.append(f"CPU per stage over stages {w[0]}..{w[1]} (ms; 'agent' = all agents together; wall = stage period)")
-        out.append(_table(["protocol", "relay", "agents", "coordinator", "total", "wall"], cpu_rows))
+        out.append(table(["protocol", "relay", "agents", "coordinator", "total", "wall"], cpu_rows))
     out.append("")
     out.append(f"Scaling, {sc['stages']} stages, spacing {sc['spacing']}, band {tuple(sc['band'])}, L = {sc['lookahead']}, "
                f"deadline {sc['deadline_s']:g} s (load average {', '.join(f'{x:.1f}' for x in sc['loadavg_1min'])})")
@@ -519,7 +513,7 @@ def render(result: dict[str, Any]) -> str:
             _goal(mem.get("rss_max_mb", float("inf")) <= g["agent_rss_mb"]),
             "yes" if r["matches_centralised"] and not r["missing_commits"] else "NO",
         ])
-    out.append(_table(["N", "protocol", "startup s", f"<= {g['startup_s']:g} s", "stage 0 ms", "median ms",
+    out.append(table(["N", "protocol", "startup s", f"<= {g['startup_s']:g} s", "stage 0 ms", "median ms",
                        "retransmit stages", "msgs/stage",
                        "msgs/link", "KiB/stage", "agent RSS max MB", "PSS MB", "private MB",
                        f"<= {g['agent_rss_mb']:g} MB", "completes+matches"], rows))
@@ -541,7 +535,7 @@ def render(result: dict[str, Any]) -> str:
                          str(h["lost"])])
     out.append(f"One radio hop through the relay (round trip / 2, {hop['pings']} pings; load average "
                f"{', '.join(f'{x:.1f}' for x in hop['loadavg_1min'])})")
-    out.append(_table(["message", "bytes", "one-way ms", "p90 ms", "encode+sign us", "decode+verify us",
+    out.append(table(["message", "bytes", "one-way ms", "p90 ms", "encode+sign us", "decode+verify us",
                        "peek_header us", "relay CPU us/msg", "echo CPU us/msg", "pinger CPU us/msg", "lost"], rows))
     ack = (hop.get("ack") or {}).get("cpu_s_per_message")
     if ack:

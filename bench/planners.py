@@ -34,6 +34,8 @@ out of the means.
 
 from __future__ import annotations
 
+from bench import table
+
 import math
 import statistics
 import time
@@ -354,14 +356,6 @@ def run(quick: bool = False) -> dict[str, Any]:
     }
 
 
-def _table(headers: list[str], rows: list[list[str]]) -> str:
-    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths))
-    sep = "  ".join("-" * w for w in widths)
-    body = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
-    return "\n".join([line, sep, *body])
-
-
 def _ms(s: float) -> str:
     return f"{s * 1e3:.2f}"
 
@@ -394,7 +388,7 @@ def render(result: dict[str, Any]) -> str:
                 _goal(s["median"] * 1e3 <= goal) if goal else "",
             ]
         )
-    out.append(_table(["algorithm", "median ms", "p90 ms", "max ms", "goal ms", ""], rows))
+    out.append(table(["algorithm", "median ms", "p90 ms", "max ms", "goal ms", ""], rows))
     nv = m["naive"]
     out.append(
         f"naive reference (M matrix) on stages {[s['stage'] for s in nv['stages']]}: median {nv['median_naive_s']:.2f} s "
@@ -409,7 +403,7 @@ def render(result: dict[str, Any]) -> str:
         [str(r["n_vehicles"]), _ms(r["whole_s"]["median"]), _ms(r["chain_dp_s"]["median"]), str(r["whole_s"]["n"])]
         for r in sc["by_n"]
     ]
-    out.append(_table(["N", "whole ms", "chain DP ms", "stages"], rows))
+    out.append(table(["N", "whole ms", "chain DP ms", "stages"], rows))
     n1000 = sc["by_n"][-1]["whole_s"]["median"]
     out.append(
         f"fitted exponent in N: whole {sc['exponent_whole']:.2f}, chain DP {sc['exponent_chain_dp']:.2f}; "
@@ -428,7 +422,7 @@ def render(result: dict[str, Any]) -> str:
         ]
         for r, c in zip(sc["by_lookahead"], result["cache"]["by_lookahead"], strict=True)
     ]
-    out.append(_table(["L", "|P|", "pairs %", "cache s", "whole ms", "chain DP ms"], rows))
+    out.append(table(["L", "|P|", "pairs %", "cache s", "whole ms", "chain DP ms"], rows))
     out.append("")
     out.append(f"Quality over {q['stages']} random stages (N = {q['n_vehicles']}, L = {q['lookahead']})")
     rows = []
@@ -446,7 +440,7 @@ def render(result: dict[str, Any]) -> str:
             ]
         )
     out.append(
-        _table(
+        table(
             ["algorithm", "= optimum", "failed", "J/J_opt shifted", "mean score", "min score", "J/J_opt if J_opt>0 (n)"],
             rows,
         )
