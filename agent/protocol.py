@@ -36,7 +36,10 @@ and the next stage's beacon from the left neighbour acknowledges its :class:`Cha
 of either is acknowledged explicitly at once (its sender is waiting longer than a chain
 round trip), and so is a backward that does not make its receiver probe the next stage
 (the final stage, or a late one). A message of a *later* stage is held (bounded)
-until that stage starts; of an *earlier* stage it is dropped and counted (``stale``);
+until that stage starts — a neighbour may start a stage before us, as real processes
+receive the StageStart at different times — and a forward held so is acknowledged by the
+backward that eventually answers it, as if it had come after the start; a message of an
+*earlier* stage is dropped and counted (``stale``);
 so are messages not addressed to this agent or not from a chain neighbour.
 
 What is safe. With faults that start and end at stage boundaries (link down, one-way or
@@ -307,6 +310,8 @@ class AgentProtocol:
                 return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
+            if isinstance(msg, ChainForward):
+                out = []  # our backward will answer it once its stage starts here
             return self._count_acks(out)
         result = self._dispatch(msg, now)
         if out and self._acked_by(msg, result):

@@ -68,6 +68,7 @@ def run_lattice_memory_mission(
     budget_s: float = 1.0,
     key: bytes | None = None,
     on_stage: Callable[[StageRecord], None] | None = None,
+    jitter_s: float = 0.0,
 ) -> MemoryMissionResult:
     """Fly a lattice mission with one :class:`AgentProtocol` per UAV on a memory network.
 
@@ -87,6 +88,8 @@ def run_lattice_memory_mission(
         Seed of the link model (loss, jitter).
     latency_s : float
         One network hop in virtual seconds.
+    jitter_s : float
+        Extra delay of each router-to-node hop, up to this (see :class:`MemoryNetwork`).
     budget_s : float
         Stage deadline in virtual seconds.
     key : bytes, optional
@@ -104,6 +107,7 @@ def run_lattice_memory_mission(
         positions=pos[:, None].astype(np.float64), algorithm=algorithm, stages=stages,
         comm_range=comm_range, metric="lateral", lookahead=spec.lookahead, mission=mission, faults=faults,
         seed=seed, latency_s=latency_s, budget_s=budget_s, key=key, on_stage=on_stage,
+        jitter_s=jitter_s,
     )
     result.trajectory = np.rint(result.trajectory[:, :, 0]).astype(np.int64)
     return result
@@ -126,6 +130,7 @@ def run_memory_team(
     budget_s: float = 1.0,
     key: bytes | None = None,
     on_stage: Callable[[StageRecord], None] | None = None,
+    jitter_s: float = 0.0,
 ) -> MemoryMissionResult:
     """Fly any world's team on a memory network: one :class:`AgentProtocol` per world.
 
@@ -136,7 +141,7 @@ def run_memory_team(
     pos = np.asarray(positions, dtype=np.float64)
     n = pos.shape[0]
     net = MemoryNetwork(mission, n_agents=n, comm_range=comm_range, metric=metric, faults=faults,
-                        seed=seed, latency=latency_s, key=key)
+                        seed=seed, latency=latency_s, key=key, jitter=jitter_s)
     runners: list[AgentRunner] = []
     incarnations = itertools.count(1)
     retired: list[AgentRunner] = []  # runners of crashed processes, for the counters

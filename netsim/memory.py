@@ -6,6 +6,12 @@ are routed by the same :class:`~netsim.transport.NetsimCore` and
 :class:`~netsim.linkmodel.LinkModel` as in the relay, so range, faults, delays and counters are
 identical. Fault delays add to the second hop.
 
+With ``jitter`` the second hop to each node takes up to that much longer (seeded), as busy
+router threads make it: Zenoh keeps the order of what one publisher sends one subscriber, not
+across publishers (the router fans each link's samples out on that link's own thread). So a
+StageStart reaches agents at different times, and a neighbour's message of the new stage
+(relayed by the netsim) can overtake it.
+
 Events are ``(time, seq)`` ordered; ``seq`` is a global counter, so equal times run in creation
 order and the same seed and inputs give the same event order, every run. Handlers and timers run
 one at a time inside :meth:`MemoryNetwork.run_until_idle` / :meth:`run_until` / :meth:`step`;
@@ -25,6 +31,8 @@ import heapq
 import itertools
 import math
 from typing import Any, Callable
+
+import numpy as np
 
 from .errors import TransportError
 from .faults import FaultSchedule
@@ -76,14 +84,21 @@ class MemoryNetwork:
         Mission HMAC key for the netsim (see :class:`NetsimCore`).
     link : LinkModel, optional
         Use this link model instead of building one.
+    jitter : float
+        Extra delay, uniform in ``[0, jitter]`` seconds, of each router-to-node hop (order
+        kept per publisher and node; seeded by ``seed``); 0 (default) draws nothing.
     """
 
     def __init__(self, mission: str, n_agents: int = 1, comm_range: float = math.inf,
                  metric: str = "lateral", faults: FaultSchedule | None = None, seed: int = 0,
                  latency: float = 1e-4, key: bytes | None = None,
-                 link: LinkModel | None = None) -> None:
+                 link: LinkModel | None = None, jitter: float = 0.0) -> None:
         self.mission = validate_mission(mission)
         self.latency = check_delay(latency)
+        self.jitter = check_delay(jitter)
+        self._jitter_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0x6a17,)))
+        # Latest jittered arrival per (publisher, node): one publisher's samples stay in order.
+        self._hop_at: dict[tuple[Node | None, Node], float] = {}
         self.link = link if link is not None else LinkModel(n_agents, comm_range, metric,
                                                             faults, seed)
         self.core = NetsimCore(mission, self.link, key)
@@ -207,16 +222,26 @@ class MemoryNetwork:
             return
         tr._handler(channel, payload)
 
-    def _fanout(self, channel: str, payload: bytes) -> None:
+    def _hop(self, source: Node | None, node: Node, channel: str, payload: bytes,
+             delay: float = 0.0) -> None:
+        """Send what ``source`` published (None: the netsim) from the router to ``node``: one
+        hop plus jitter, then ``delay`` (a fault's, which may reorder; jitter does not)."""
+        t = self._now + self.latency
+        if self.jitter > 0.0:
+            key = (source, node)
+            t = max(t + self.jitter * float(self._jitter_rng.random()), self._hop_at.get(key, 0.0))
+            self._hop_at[key] = t
+        self.call_at(t + delay, self._deliver, node, channel, payload)
+
+    def _fanout(self, source: Node, channel: str, payload: bytes) -> None:
         # Called at the router; subscribers get it one hop later, in attach order.
         for node in self._nodes:
             if channel in RECEIVES[node.role]:
-                self.call_later(self.latency, self._deliver, node, channel, payload)
+                self._hop(source, node, channel, payload)
 
     def _radio_at_router(self, sender: int, payload: bytes) -> None:
         for delay, dst in self.core.on_radio(sender, payload, self._now):
-            self.call_later(self.latency + delay, self._deliver, Node.agent(dst), "radio",
-                            payload)
+            self._hop(None, Node.agent(dst), "radio", payload, delay)
 
     def _publish_at_router(self, node: Node, channel: str, payload: bytes) -> None:
         if channel == "telemetry":
@@ -227,8 +252,8 @@ class MemoryNetwork:
             self.core.on_fault(payload, self._now)
             return  # only the netsim listens to faults
         for delay, dst, held in self.core.take_released():
-            self.call_later(self.latency + delay, self._deliver, Node.agent(dst), "radio", held)
-        self._fanout(channel, payload)
+            self._hop(None, Node.agent(dst), "radio", held, delay)
+        self._fanout(node, channel, payload)
 
 
 class MemoryTransport:

@@ -108,6 +108,38 @@ def test_links_are_probed_while_the_previous_stage_ends(algorithm: str) -> None:
         assert lat[1:] == pytest.approx([2 * (n - 1) + 2] * (stages - 1)), f"seed {seed}: {lat}"
 
 
+@pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
+def test_uneven_delivery_changes_neither_plans_nor_message_counts(algorithm: str) -> None:
+    """Real processes receive a StageStart at different times, so an agent's first planning
+    message of a stage can reach a neighbour that has not started it yet. Such a message is
+    held, and the answer that acknowledges it (a chain backward) still does: plans, and the
+    radio messages of every stage, equal those of even delivery."""
+    latency = 1e-3
+    held = 0
+    for seed in range(40):
+        spec, field, pos, stages = random_mission(seed)
+        kw = dict(spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm, stages=stages,
+                  comm_range=spec.max_separation, latency_s=latency, seed=seed,
+                  budget_s=100.0)  # retransmissions (every 1 s) never happen
+        even = run_lattice_memory_mission(**kw)
+        uneven = run_lattice_memory_mission(**kw, jitter_s=8 * latency)
+        assert np.array_equal(uneven.trajectory, even.trajectory), f"seed {seed}"
+        assert np.array_equal(uneven.trajectory, centralised(spec, field, pos, algorithm, stages)), f"seed {seed}"
+        assert not any(any(r.contingency.values()) for r in uneven.records), f"seed {seed}"
+        for k in range(stages):
+            got, want = (r.netsim["kinds"]["per_stage"][str(k)] for r in (uneven, even))
+            if k < stages - 1:
+                assert got == want, f"seed {seed} stage {k}"
+                assert uneven.netsim["per_stage"][str(k)] == even.netsim["per_stage"][str(k)]
+            else:
+                # The end of the mission can overtake what agents send after their commit.
+                assert all(got.get(kind, 0) <= n for kind, n in want.items()), f"seed {seed}"
+        assert sum(a["counters"].get("retransmit", 0) for a in uneven.agents) == 0
+        held += sum(a["counters"].get("held_future", 0) for a in uneven.agents) - \
+            sum(a["counters"].get("held_future", 0) for a in even.agents)
+    assert held > 0, "jitter never made a message arrive before its stage: raise it"
+
+
 def test_fallback_round_matches_centralised_fallback() -> None:
     """Where a heuristic finds nothing feasible, the team falls back to the exact optimum.
 
