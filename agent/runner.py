@@ -202,8 +202,8 @@ class AgentRunner:
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
             elif isinstance(o, Committed):
-                # Telemetry first: the netsim must know where we will be before the
-                # coordinator (triggered by the commit) starts the next stage.
+                # Where we will be, for the netsim: our next-stage probes (just sent) and our
+                # neighbours' wait there for it (the next stage's start would tell it too, later).
                 self._publish(
                     "telemetry",
                     Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),

@@ -1,6 +1,7 @@
 """The stage clock: the coordinator's side of a mission, bound to any transport.
 
-It starts each stage (:class:`StageStart` with the stage's budget), collects every
+It starts each stage (:class:`StagePositions` to the netsim — where every UAV starts it —
+then :class:`StageStart` with the stage's budget to the agents), collects every
 agent's :class:`Commit`, and records the true trajectory: an agent's UAV moves to row 0
 of what it committed; an agent that committed nothing by the coordinator's deadline
 (crashed, or cut off) is flown on its contingency by its autopilot — the rest of its
@@ -21,7 +22,8 @@ from typing import Callable
 import numpy as np
 
 from netsim.errors import MessageError
-from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StageStart, decode, encode
+from netsim.messages import (COORDINATOR, Commit, Hello, Rejoin, Shutdown, StagePositions, StageStart, decode,
+                             encode)
 from netsim.transport import Transport
 
 __all__ = ["StageRecord", "StageClock"]
@@ -191,6 +193,10 @@ class StageClock:
         self.pending_rejoin.clear()
         now = self.transport.now()
         self.current = StageRecord(k, now, events=list(events))
+        # The netsim's clock first: where every UAV starts the stage (agents are not told).
+        where = StagePositions(mission=self.mission, sender=COORDINATOR, stage=k,
+                               positions=self.trajectory[-1])
+        self.transport.publish("clock", encode(where, self.key))
         msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,
                          algorithm=self.algorithm, final=k + 1 >= self.stages)
         self.transport.publish("stage", encode(msg, self.key))

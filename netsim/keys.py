@@ -14,6 +14,8 @@ Every key of a mission lives under ``coopsearch/<mission>/``::
     alive/<role>/<id>          liveliness tokens (role: agent, coordinator, netsim).
     netsim/stats               queryable of the netsim: replies with its JSON statistics.
     netsim/fault               live fault commands to the netsim (FaultCommand).
+    netsim/stage               coordinator -> netsim only: StagePositions, the netsim's stage
+                               clock (every UAV's position at the start of each stage).
 
 Agents never publish on ``radio/rx/*``: everything one agent says to another passes through the
 netsim, which is what lets it enforce the communication range. (Zenoh access control can enforce
@@ -49,6 +51,7 @@ __all__ = [
     "alive_all",
     "netsim_stats",
     "netsim_fault",
+    "netsim_stage",
     "last_id",
     "parse_alive",
 ]
@@ -176,6 +179,11 @@ def netsim_stats(mission: str) -> str:
 def netsim_fault(mission: str) -> str:
     """Live fault commands to the netsim (encoded :class:`netsim.messages.FaultCommand`)."""
     return f"{mission_prefix(mission)}/netsim/fault"
+
+
+def netsim_stage(mission: str) -> str:
+    """The netsim's stage clock (encoded :class:`netsim.messages.StagePositions`)."""
+    return f"{mission_prefix(mission)}/netsim/stage"
 
 
 def last_id(key: str) -> int:

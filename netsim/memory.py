@@ -246,14 +246,15 @@ class MemoryNetwork:
     def _publish_at_router(self, node: Node, channel: str, payload: bytes) -> None:
         if channel == "telemetry":
             self.core.on_telemetry(node.id, payload, self._now)
-        elif channel == "stage":
+        elif channel == "clock":
             self.core.on_stage(payload, self._now)
         elif channel == "fault":
             self.core.on_fault(payload, self._now)
             return  # only the netsim listens to faults
         for delay, dst, held in self.core.take_released():
             self._hop(None, Node.agent(dst), "radio", held, delay)
-        self._fanout(node, channel, payload)
+        if channel != "clock":  # the netsim's alone
+            self._fanout(node, channel, payload)
 
 
 class MemoryTransport:

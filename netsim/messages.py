@@ -1,8 +1,8 @@
 """Wire messages: the one module that defines what travels between processes.
 
 Every message is a frozen dataclass validated on construction and on decode. On the wire it is
-one msgpack array (``WIRE_VERSION = 3``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
-``final`` to ``stage_start``)::
+one msgpack array (``WIRE_VERSION = 4``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
+``final`` to ``stage_start``, 4 added ``stage_positions``)::
 
     [version, kind, mission, sender, recipient, stage, seq, body, mac]
 
@@ -61,6 +61,7 @@ __all__ = [
     "Header",
     "Message",
     "StageStart",
+    "StagePositions",
     "Telemetry",
     "Commit",
     "ChainForward",
@@ -86,7 +87,7 @@ __all__ = [
     "load_key",
 ]
 
-WIRE_VERSION = 3
+WIRE_VERSION = 4
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 MAX_AGENT = 4095
 MAX_SEQ = 2**63 - 1
@@ -488,6 +489,21 @@ class StageStart(Message):
     algorithm: str = spec(Str(16, choices=PROTOCOL_ALGORITHMS), "optimal")
     # No stage follows: on committing, agents do not probe the next stage's links.
     final: bool = spec(Bool(), False)
+
+
+@register
+@dataclass(frozen=True, kw_only=True, eq=False)
+class StagePositions(Message):
+    """Coordinator -> netsim only: where every UAV is at the start of ``stage``, row ``n`` for
+    agent ``n`` (shape ``(N, D)``), sent just before the stage's :class:`StageStart`.
+
+    It is the netsim's stage clock. Telemetry alone cannot be: the router hands the netsim
+    samples of different links in no causal order, so an agent's telemetry can arrive after
+    the StageStart its commit triggered. Agents never receive it (they know only their own
+    position)."""
+
+    KIND: ClassVar[str] = "stage_positions"
+    positions: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
 
 
 @register

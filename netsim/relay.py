@@ -8,7 +8,7 @@ Usage::
 
 One session in ``mode: router`` both hosts the router (agents and the coordinator connect to it
 as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*``,
-``control/stage`` and ``netsim/fault``, routes each radio message through the
+``netsim/stage`` and ``netsim/fault``, routes each radio message through the
 :class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.transport.NetsimCore`) and republishes
 it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
 (each sample is routed on the Zenoh callback thread that received it, under one lock; a
@@ -110,7 +110,7 @@ class Relay:
             self._subs = [
                 s.declare_subscriber(keys.radio_tx_all(m), inbound("radio")),
                 s.declare_subscriber(keys.telemetry_all(m), inbound("telemetry")),
-                s.declare_subscriber(keys.control_stage(m), inbound("stage")),
+                s.declare_subscriber(keys.netsim_stage(m), inbound("stage")),
                 s.declare_subscriber(keys.netsim_fault(m), inbound("fault")),
             ]
             self._queryable = s.declare_queryable(keys.netsim_stats(m), self._on_query)

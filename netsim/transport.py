@@ -22,9 +22,10 @@ Channels by role (inbound = what the handler receives; outbound = what ``publish
 role          inbound channels              publish channels
 ============  ============================  ===========================
 agent         ``radio``, ``stage``          ``telemetry``, ``commit``, ``hello``
-coordinator   ``telemetry``, ``commit``,    ``stage``, ``fault``
-              ``hello``
+coordinator   ``commit``, ``hello``         ``stage``, ``fault``, ``clock``
 ============  ============================  ===========================
+
+``fault`` and ``clock`` (:class:`~netsim.messages.StagePositions`) go to the netsim only.
 
 Payloads are encoded :mod:`netsim.messages`; the transport peeks at radio headers (sender and
 recipient must match) but never decodes bodies: validation is the receiver's job.
@@ -40,7 +41,8 @@ from typing import Any, Callable, Protocol, runtime_checkable
 from .errors import FaultError, MessageError, NetsimError, TransportError
 from .faults import fault_from_dict
 from .linkmodel import LinkModel
-from .messages import (BROADCAST, FaultCommand, Header, Telemetry, decode, peek_header, verify)
+from .messages import (BROADCAST, COORDINATOR, FaultCommand, Header, StagePositions, Telemetry, decode,
+                       peek_header, verify)
 
 __all__ = [
     "Handler",
@@ -67,7 +69,7 @@ RECEIVES: dict[str, tuple[str, ...]] = {
 }
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "agent": ("telemetry", "commit", "hello"),
-    "coordinator": ("stage", "fault"),
+    "coordinator": ("stage", "fault", "clock"),
 }
 
 
@@ -161,7 +163,11 @@ class NetsimCore:
 
     Used by the relay process and by the memory network, so that both route, count and reject
     identically. Times passed in are the caller's clock; mission time (for fault windows) counts
-    from the first ``StageStart`` seen on the stage channel.
+    from the first stage start (:meth:`on_stage`).
+
+    Positions come from two sources: each stage's start says where every UAV is (the
+    coordinator's :class:`~netsim.messages.StagePositions`), and telemetry says where one will
+    be in the next stage as soon as it commits, for the early link probes (see :meth:`_early`).
 
     Parameters
     ----------
@@ -183,7 +189,7 @@ class NetsimCore:
         self.commands: list[dict[str, Any]] = []
         # Radio messages accepted for routing, by stage and kind (protocol accounting).
         self.kinds: dict[int, dict[str, int]] = {}
-        #: Latest stage started (StageStart seen), -1 before the first.
+        #: Latest stage started (StagePositions seen), -1 before the first.
         self.stage_clock = -1
         # Messages of the next stage sent before an end's position for it is known (see
         # on_radio), and copies released since the caller last took them.
@@ -252,9 +258,15 @@ class NetsimCore:
         :mod:`agent.protocol`), when a neighbour may not have committed, so its position
         for that stage is still unknown. The radio range of a message is that of *its*
         stage, so it waits for the position (the telemetry of the commit) or the stage's
-        start, whichever comes first.
+        start (which brings every position), whichever comes first.
+
+        The netsim may see a stage start later than the agents see theirs (the router hands
+        it samples of different links in no causal order), so a message up to *two* stages
+        beyond the latest start it has seen is such a message too: agents run stage k on its
+        start and probe k + 1 on committing it, possibly before the netsim has seen k start.
+        Anything further ahead is no agent's and is routed at once.
         """
-        if self.stage_clock < 0 or stage != self.stage_clock + 1:
+        if self.stage_clock < 0 or not self.stage_clock < stage <= self.stage_clock + 2:
             return False
         a, b = self.link.latest_stage(src), self.link.latest_stage(dst)
         return a is None or b is None or a < stage or b < stage
@@ -303,21 +315,32 @@ class NetsimCore:
         self._release(t)
         return msg
 
-    def on_stage(self, payload: bytes, t: float) -> None:
-        """Observe coordinator traffic on ``control/stage``: start the mission clock, and
-        release the held messages of a stage that starts (see :meth:`take_released`)."""
+    def on_stage(self, payload: bytes, t: float) -> StagePositions | None:
+        """A stage starts (the coordinator's :class:`StagePositions` on ``netsim/stage``, at
+        time ``t``): record every UAV's position for it, start the mission clock, and release
+        the held messages of the stage (see :meth:`take_released`)."""
         try:
-            h = peek_header(payload)
-        except MessageError:
-            return  # the agents count and reject it; the netsim only watches the clock
-        if (self.key is not None and not verify(payload, self.key)) or h.mission != self.mission:
-            return
-        if h.kind == "stage_start":
-            if self.t0 is None:
-                self.t0 = t
-            self.link.tick(h.stage, self.mission_time(t))
-            self.stage_clock = max(self.stage_clock, h.stage)
-            self._release(t)  # the stage has begun: route with the positions known
+            msg = decode(payload, self.key)
+        except MessageError as exc:
+            self._reject(exc.reason)
+            return None
+        n = self.link.n_agents
+        if not isinstance(msg, StagePositions) or msg.mission != self.mission or msg.sender != COORDINATOR \
+                or msg.positions.shape[0] != n:
+            self._reject("stage_positions")
+            return None
+        dims = {len(p) for i in range(n) if (p := self.link.position(i)) is not None}
+        if dims and msg.positions.shape[1] not in dims:
+            self._reject("stage_positions")
+            return None
+        for i in range(n):
+            self.link.set_position(i, msg.positions[i], msg.stage)
+        if self.t0 is None:
+            self.t0 = t
+        self.link.tick(msg.stage, self.mission_time(t))
+        self.stage_clock = max(self.stage_clock, msg.stage)
+        self._release(t)  # the stage has begun: route with its positions
+        return msg
 
     def on_fault(self, payload: bytes, t: float) -> str | None:
         """Apply a live :class:`FaultCommand`; returns an error text if it was refused."""

@@ -209,6 +209,7 @@ class ZenohTransport:
             self._pubs = {
                 "stage": s.declare_publisher(keys.control_stage(m), congestion_control=_BLOCK),
                 "fault": s.declare_publisher(keys.netsim_fault(m), congestion_control=_BLOCK),
+                "clock": s.declare_publisher(keys.netsim_stage(m), congestion_control=_BLOCK),
             }
             subs = {"commit": keys.control_commit_all(m), "hello": keys.control_hello_all(m)}
         assert set(subs) == set(RECEIVES[node.role])

@@ -45,6 +45,16 @@ class Team:
             self.agents[i].publish("telemetry", telemetry(i, x, key))
         self.net.run_until_idle()
 
+    def start(self, stage=0, deadline_s=1.0, key=None):
+        """What the coordinator does to start a stage: the netsim's clock (every position),
+        then the StageStart to the agents."""
+        n = self.net.link.n_agents
+        where = np.array([self.net.link.position(i, stage) for i in range(n)], dtype=float)
+        self.coord.publish("clock", m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR,
+                                                              stage=stage, positions=where), key))
+        self.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
+                                                          stage=stage, deadline_s=deadline_s), key))
+
     def _h(self, role, i):
         return lambda ch, p: self.log.append((self.net.now(), role, i, ch, p))
 
@@ -132,8 +142,7 @@ def _random_mission(seed, faults):
     rng = np.random.default_rng(seed)
     t = Team(list(rng.uniform(0, 4, 5)), comm_range=2.0, faults=faults, seed=seed)
     for stage in range(6):
-        t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
-                                                       stage=stage, deadline_s=1.0)))
+        t.start(stage)
         for k in range(20):
             a, b = rng.choice(5, 2, replace=False)
             t.agents[a].send_radio(int(b), ack(int(a), int(b), stage, k))
@@ -159,8 +168,7 @@ def test_determinism():
 def test_control_channels_and_roles():
     t = Team([0, 1])
     t.log.clear()
-    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
-                                                   stage=1, deadline_s=2.0)))
+    t.start(1, deadline_s=2.0)
     t.agents[1].publish("commit", m.encode(m.Commit(mission=MISSION, sender=1, stage=1,
                                                     plan=[[1.0, 0.0]], contingency=False)))
     t.agents[0].publish("hello", m.encode(m.Hello(mission=MISSION, sender=0, pid=1)))
@@ -266,8 +274,7 @@ def test_mission_clock_starts_at_first_stage_start():
     t.agents[0].send_radio(1, ack(0, 1))
     t.net.run_until_idle()
     assert t.radio() == []
-    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
-                                                   deadline_s=1.0)))
+    t.start(0)
     t.net.run_until(t.net.now() + 0.6)
     t.agents[0].send_radio(1, ack(0, 1))
     t.net.run_until_idle()
@@ -341,8 +348,7 @@ def test_reported_counts_equal_link_model_decisions_under_random_faults(faults, 
     schedule = FaultSchedule.from_toml_dict({"fault": faults}, n_agents=4)
     link = RecordingLink(4, 2.0, "lateral", schedule, seed=seed)
     t = Team([0, 1, 2, 3.5], link=link)
-    t.coord.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
-                                                   deadline_s=1.0)))
+    t.start(0)
     t.net.run_until_idle()
     for k, (a, b, stage) in enumerate(sends):
         if a != b:
@@ -370,8 +376,15 @@ def _at(i: int, x: float, stage: int) -> bytes:
     return m.encode(m.Telemetry(mission=MISSION, sender=i, stage=stage, position=[float(x)]))
 
 
-def _start(stage: int) -> bytes:
-    return m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR, stage=stage, deadline_s=1.0))
+def _start(core, stage: int, **moved: float) -> bytes:
+    """The coordinator's StagePositions for ``stage``: the positions the netsim knows for it
+    (latest at or before), except agents ``a<i>=x`` moved to ``x``."""
+    n = core.link.n_agents
+    where = [list(core.link.position(i, stage)) for i in range(n)]
+    for name, x in moved.items():
+        where[int(name[1:])] = [x]
+    return m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=stage,
+                                     positions=np.array(where, dtype=float)))
 
 
 def test_a_next_stage_message_waits_for_the_positions_of_its_stage():
@@ -380,11 +393,11 @@ def test_a_next_stage_message_waits_for_the_positions_of_its_stage():
     core = _core()
     core.on_telemetry(0, _at(0, 0.0, 0), 0.0)
     core.on_telemetry(1, _at(1, 1.0, 0), 0.0)
-    core.on_stage(_start(0), 0.0)
+    core.on_stage(_start(core, 0), 0.0)
     assert core.on_radio(0, ack(0, 1, stage=0), 0.1) == [(0.0, 1)]  # its stage: at once
     core.on_telemetry(0, _at(0, 0.0, 1), 0.2)  # agent 0 committed stage 0, agent 1 not yet
     assert core.on_radio(0, ack(0, 1, stage=1, seq=1), 0.3) == []  # held: 1's stage-1 place unknown
-    assert core.on_radio(0, ack(0, 1, stage=2, seq=2), 0.3) == [(0.0, 1)]  # not the next stage: as before
+    assert core.on_radio(0, ack(0, 1, stage=3, seq=2), 0.3) == [(0.0, 1)]  # no agent's: at once
     assert core.take_released() == []
     core.on_telemetry(1, _at(1, 5.0, 1), 0.4)  # now out of range in stage 1
     assert core.take_released() == []  # routed, and dropped for range
@@ -393,11 +406,65 @@ def test_a_next_stage_message_waits_for_the_positions_of_its_stage():
     assert s["kinds"]["per_stage"]["1"] == {"ack": 1}
     # In range: released, in the order sent, once the late end's telemetry arrives.
     core.on_telemetry(0, _at(0, 5.0, 2), 0.5)
-    core.on_stage(_start(1), 0.6)
+    core.on_stage(_start(core, 1), 0.6)
     held = [ack(0, 1, stage=2, seq=3), ack(0, 1, stage=2, seq=4)]
     assert [core.on_radio(0, p, 0.7) for p in held] == [[], []]
     core.on_telemetry(1, _at(1, 6.0, 2), 0.8)
     assert core.take_released() == [(0.0, 1, held[0]), (0.0, 1, held[1])]
+
+
+def test_a_probe_waits_even_when_the_netsim_has_not_seen_its_stage_start():
+    """The netsim's StageStart can come after the agents' (another link into the router):
+    agents then run stage 1 and probe stage 2 while the netsim's clock still says 0. The
+    probe is judged by the stage-2 positions all the same, not by the stage-1 ones."""
+    core = _core()
+    for i in (0, 1):
+        core.on_telemetry(i, _at(i, float(i), 0), 0.0)
+    core.on_stage(_start(core, 0), 0.0)
+    for i in (0, 1):
+        core.on_telemetry(i, _at(i, float(i), 1), 0.1)  # both committed stage 0
+    # StageStart 1 reaches the agents, not yet the netsim; agent 1 commits stage 1 at 1.0 and
+    # probes stage 2 before its telemetry (which comes next on its link).
+    p = ack(1, 0, stage=2, seq=1)
+    assert core.on_radio(1, p, 0.2) == []
+    core.on_telemetry(1, _at(1, 1.0, 2), 0.3)
+    assert core.take_released() == []  # agent 0's stage-2 place is still unknown
+    core.on_telemetry(0, _at(0, 4.0, 2), 0.4)  # 3 apart in stage 2: out of range (2.0)
+    assert core.take_released() == []
+    s = core.stats()
+    # Judged by stage-1 positions (0 and 1) it would have been delivered.
+    assert s["per_stage"]["2"]["dropped_range"] == 1 and s["per_stage"]["2"]["sent"] == 1
+
+
+def test_the_stage_start_says_where_everyone_is():
+    """The router hands the netsim samples of different links in no causal order: a UAV's
+    telemetry can come after the stage start its commit triggered. The coordinator's
+    StagePositions says where every UAV is, so the stage's messages are judged by that."""
+    core = _core()
+    for i in (0, 1):
+        core.on_telemetry(i, _at(i, float(i), 0), 0.0)
+    core.on_stage(_start(core, 0), 0.0)
+    core.on_telemetry(0, _at(0, 0.0, 1), 0.1)
+    p = ack(0, 1, stage=1, seq=1)
+    assert core.on_radio(0, p, 0.2) == []  # held: agent 1's stage-1 place unknown
+    core.on_stage(_start(core, 1, a1=3.0), 0.3)  # agent 1 moved to 3.0; its telemetry is late
+    assert core.take_released() == []  # 3 apart: out of range (2.0), not judged by 1.0
+    assert core.on_radio(1, ack(1, 0, stage=1, seq=2), 0.4) == []  # dropped too
+    core.on_telemetry(1, _at(1, 3.0, 1), 0.5)  # the late telemetry changes nothing
+    s = core.stats()
+    assert s["per_stage"]["1"]["dropped_range"] == 2 and s["per_stage"]["1"]["sent"] == 2
+    assert s["rejected"] == {}
+    # Stage positions that do not fit the team are refused, and change nothing.
+    bad = [m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=2,
+                                     positions=np.zeros((3, 1)))),
+           m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=2,
+                                     positions=np.zeros((2, 2)))),
+           m.encode(m.StagePositions(mission=MISSION, sender=0, stage=2, positions=np.zeros((2, 1)))),
+           _at(0, 0.0, 2)]
+    for payload in bad:
+        assert core.on_stage(payload, 0.6) is None
+    assert core.stats()["rejected"] == {"stage_positions": 4}
+    assert core.stage_clock == 1
 
 
 def test_held_messages_go_at_the_start_of_their_stage():
@@ -406,18 +473,18 @@ def test_held_messages_go_at_the_start_of_their_stage():
     core = _core()
     for i in (0, 1):
         core.on_telemetry(i, _at(i, float(i), 0), 0.0)
-    core.on_stage(_start(0), 0.0)
+    core.on_stage(_start(core, 0), 0.0)
     core.on_telemetry(0, _at(0, 0.0, 1), 0.1)
     p = ack(0, 1, stage=1, seq=1)
     assert core.on_radio(0, p, 0.2) == []
-    core.on_stage(_start(1), 0.3)
+    core.on_stage(_start(core, 1), 0.3)
     assert core.take_released() == [(0.0, 1, p)]  # agent 1 still at 1.0: in range
 
 
 def test_the_memory_network_delivers_held_messages():
     t = Team([0, 1], comm_range=10)
     core = t.net.core
-    core.on_stage(_start(0), 0.0)
+    core.on_stage(_start(core, 0), 0.0)
     t.agents[0].publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=0, stage=1,
                                                           position=[0.0, 0.0])))
     t.net.run_until_idle()

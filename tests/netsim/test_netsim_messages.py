@@ -26,7 +26,7 @@ def _commit(**kw):
 
 def test_every_kind_is_registered():
     assert set(m.MESSAGE_KINDS) == {
-        "stage_start", "telemetry", "commit", "chain_forward", "chain_backward",
+        "stage_start", "stage_positions", "telemetry", "commit", "chain_forward", "chain_backward",
         "leader_sweep", "leader_sums", "restart", "beacon", "contingency_update", "rejoin", "ack", "hello", "shutdown",
         "fault_command"}
 

@@ -290,7 +290,7 @@ class Rogue:
         """Every publication key of the layout, plus out-of-range and malformed ids."""
         mi = self.mission
         ids = list(range(self.n)) + [self.n, 99]
-        out = [keys.control_stage(mi), keys.netsim_fault(mi)]
+        out = [keys.control_stage(mi), keys.netsim_fault(mi), keys.netsim_stage(mi)]
         for i in ids:
             out += [keys.radio_tx(mi, i), keys.radio_rx(mi, i), keys.telemetry(mi, i),
                     keys.control_commit(mi, i), keys.control_hello(mi, i)]
@@ -356,6 +356,11 @@ class Rogue:
                                  position=np.array([0.0]), contingency=np.zeros((L, 1)))),
             (keys.netsim_fault(mi), m.FaultCommand(mission=mi, sender=m.COORDINATOR, action="add",
                                                    argument=json.dumps({"kind": "loss", "p": 1.0}))),
+            # Everyone 1000 apart (all out of range) in the next stage and one far ahead.
+            (keys.netsim_stage(mi), m.StagePositions(mission=mi, sender=m.COORDINATOR, stage=k + 1,
+                                                     positions=1000.0 * np.arange(self.n)[:, None])),
+            (keys.netsim_stage(mi), m.StagePositions(mission=mi, sender=m.COORDINATOR, stage=k + 50,
+                                                     positions=1000.0 * np.arange(self.n)[:, None])),
             (keys.netsim_fault(mi), m.FaultCommand(mission=mi, sender=m.COORDINATOR, action="add",
                                                    argument=json.dumps({"kind": "partition",
                                                                         "groups": [[0]]}))),
