@@ -28,14 +28,16 @@ A stage, for one agent
 Reliability. Beacons and planning messages are retransmitted every
 ``retransmit_fraction`` of the budget until acknowledged or the stage ends; the receiver
 processes one copy (duplicates are dropped by sender, stage and sequence number) and
-acknowledges with an :class:`Ack`, except where the chain protocols' next message already
-says it arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers,
-and the next stage's beacon from the left neighbour acknowledges its :class:`ChainBackward`
-(so a fault-free link carries 6 messages a stage there instead of 8: two beacons,
- their two acks, the forward and the backward). A retransmitted copy
-of either is acknowledged explicitly at once (its sender is waiting longer than a chain
-round trip), and so is a backward that does not make its receiver probe the next stage
-(the final stage, or a late one). A message of a *later* stage is held (bounded)
+acknowledges with an :class:`Ack`, except where the protocol's next message already says it
+arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers, best
+leader's :class:`LeaderSums` the :class:`LeaderSweep` that passed its sender on the way to
+the segment's end, and a neighbour's next-stage beacon (it committed) our
+:class:`ChainBackward` or :class:`LeaderSums`. A fault-free link then carries 6 messages a
+stage in the chain protocols instead of 8 (two beacons, their two acks, the forward and the
+backward) and 10 in best leader instead of 14 (the beacons and their acks, two sweeps, two
+sums, the contingency update and its ack). A retransmitted copy is acknowledged explicitly
+at once (its sender is waiting longer than a round trip), and so are a backward that does
+not make its receiver probe the next stage and sums after the final stage or a commit. A message of a *later* stage is held (bounded)
 until that stage starts — a neighbour may start a stage before us, as real processes
 receive the StageStart at different times — and a forward held so is acknowledged by the
 backward that eventually answers it, as if it had come after the start; a message of an
@@ -60,7 +62,8 @@ import numpy as np
 
 import dataclasses
 
-from netsim.messages import Ack, Beacon, ChainBackward, ChainForward, ContingencyUpdate, Message, Restart
+from netsim.messages import (Ack, Beacon, ChainBackward, ChainForward, ContingencyUpdate, LeaderSums, LeaderSweep,
+                             Message, Restart)
 
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
@@ -293,6 +296,7 @@ class AgentProtocol:
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
         key = (msg.sender, msg.stage, msg.seq)
         first = key not in self._seen
+        answered = first and self._will_answer(msg)
         if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
             ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
                       seq=next(self._seq), acked_seq=msg.seq)
@@ -310,17 +314,28 @@ class AgentProtocol:
                 return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
-            if isinstance(msg, ChainForward):
-                out = []  # our backward will answer it once its stage starts here
+            if isinstance(msg, (ChainForward, LeaderSweep)):
+                out = []  # our answer will acknowledge it once its stage starts here
             return self._count_acks(out)
         result = self._dispatch(msg, now)
-        if out and self._acked_by(msg, result):
+        if out and (answered or self._acked_by(msg, result)):
             out = []  # the answer acknowledges it
         return self._count_acks(out) + result
 
     def _count_acks(self, out: list[Output]) -> list[Output]:
         self.counters["sent_ack"] += len(out)
         return out
+
+    def _will_answer(self, msg: Message) -> bool:
+        """Whether a later message of ours will tell the sender of ``msg`` (a first copy, of
+        this stage, before we handle it) that it arrived, so no :class:`Ack` is needed: the
+        backward answers a forward, the sums a sweep, and the beacon of the next stage —
+        sent when we commit, which we have not yet — the sums (not after the final stage)."""
+        if msg.stage != self.stage:
+            return False
+        if isinstance(msg, LeaderSums):
+            return not self.final and not self.committed
+        return isinstance(msg, LeaderSweep)
 
     def _acked_by(self, msg: Message, result: list[Output]) -> bool:
         """Whether the outputs of handling ``msg`` (a first copy, of this stage) tell its
@@ -339,14 +354,16 @@ class AgentProtocol:
             return
         attempt: int | None
         if isinstance(msg, ChainBackward):  # answers our forward of its stage and attempt
-            kind, stage, attempt = "chain_forward", msg.stage, msg.attempt
-        elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
-            kind, stage, attempt = "chain_backward", msg.stage - 1, None
+            kinds, stage, attempt = ("chain_forward",), msg.stage, msg.attempt
+        elif isinstance(msg, LeaderSums):  # sent after our sweep passed it (same attempt)
+            kinds, stage, attempt = ("leader_sweep",), msg.stage, msg.attempt
+        elif isinstance(msg, Beacon):  # the neighbour committed: it has our backward or sums
+            kinds, stage, attempt = ("chain_backward", "leader_sums"), msg.stage - 1, None
         else:
             return
         for seq, p in list(st.outbox.items()):
             m = p.send.message
-            if p.send.recipient == msg.sender and m.KIND == kind and m.stage == stage \
+            if p.send.recipient == msg.sender and m.KIND in kinds and m.stage == stage \
                     and (attempt is None or getattr(m, "attempt", 0) == attempt):
                 del st.outbox[seq]
                 self.counters["implied_ack"] += 1

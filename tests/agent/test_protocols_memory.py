@@ -16,6 +16,15 @@ MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 4}
 PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart"}
 
 
+def implied_acks(algorithm: str, n: int, final: bool) -> int:
+    """Planning messages of a fault-free stage acknowledged by the answer, not by an Ack: in
+    the chain rounds the backward answers the forward, in best leader the sums answer both
+    sweeps; the next stage's beacon answers the backward, or both sums, except after the
+    final stage (no beacon follows it)."""
+    answered, by_beacon = (2, 2) if algorithm == "best-leader" else (1, 1)
+    return (n - 1) * (answered + (0 if final else by_beacon))
+
+
 def random_mission(seed: int):
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 9))
@@ -69,12 +78,9 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 updates = kinds.get("contingency_update", 0)
                 assert kinds["beacon"] == 2 * (n - 1)
                 assert updates == (n - 1 if algorithm == "best-leader" else 0)
-                # Every reliable message is acknowledged exactly once, by an Ack or, in the
-                # chain rounds, by the answer: the backward acknowledges the forward, and the
-                # next stage's beacon the backward (no beacon follows the final stage).
-                implied = 0
-                if algorithm != "best-leader":
-                    implied = (n - 1) * (2 if k < stages - 1 else 1)
+                # Every reliable message is acknowledged exactly once, by an Ack or by the
+                # answer (see implied_acks).
+                implied = implied_acks(algorithm, n, final=k == stages - 1)
                 assert kinds["ack"] == planning + kinds["beacon"] + updates - implied, f"seed {seed} stage {k}"
                 assert sum(a["counters"].get("implied_ack", 0) for a in result.agents) >= implied
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
