@@ -489,13 +489,19 @@ def render(result: dict[str, Any]) -> str:
     out.append(table(["protocol", "stage 0 ms", "median ms", "median>=1 ms", "p90 ms", "centralised ms",
                        "ratio", "ratio>=1", f"<= {g['latency_ratio']:g}x", "slow stages (>3x median)",
                        "retransmit stages", "matches"], rows))
+    # A stage cannot take less wall time than its CPU time spread over every core: where that
+    # bound exceeds the goal, no scheduling can meet it; only less CPU a stage can.
     cpu_rows = [[r["algorithm"], *(f"{1e3 * r['cpu_s_per_stage'].get(k, 0.0):.1f}"
-                                   for k in ("relay", "agent", "coordinator", "total", "wall"))]
+                                   for k in ("relay", "agent", "coordinator", "total", "wall")),
+                 f"{1e3 * r['cpu_s_per_stage'].get('total', 0.0) / max(1, result['cpus']):.1f}",
+                 f"{1e3 * g['latency_ratio'] * r['summary']['centralised_all']['median']:.1f}"]
                 for r in lat["runs"] if "cpu_s_per_stage" in r]
     if cpu_rows:
         w = lat["runs"][0]["cpu_s_per_stage"]["stages"]
-        out.append(f"CPU per stage over stages {w[0]}..{w[1]} (ms; 'agent' = all agents together; wall = stage period)")
-        out.append(table(["protocol", "relay", "agents", "coordinator", "total", "wall"], cpu_rows))
+        out.append(f"CPU per stage over stages {w[0]}..{w[1]} (ms; 'agent' = all agents together; wall = stage period; "
+                   f"total / CPUs = the shortest stage that CPU allows)")
+        out.append(table(["protocol", "relay", "agents", "coordinator", "total", "wall",
+                          f"total / {result['cpus']} CPUs", f"{g['latency_ratio']:g}x goal"], cpu_rows))
     out.append("")
     out.append(f"Scaling, {sc['stages']} stages, spacing {sc['spacing']}, band {tuple(sc['band'])}, L = {sc['lookahead']}, "
                f"deadline {sc['deadline_s']:g} s (load average {', '.join(f'{x:.1f}' for x in sc['loadavg_1min'])})")
