@@ -436,10 +436,9 @@ def test_a_probe_waits_even_when_the_netsim_has_not_seen_its_stage_start():
     assert s["per_stage"]["2"]["dropped_range"] == 1 and s["per_stage"]["2"]["sent"] == 1
 
 
-def test_the_stage_start_says_where_everyone_is():
-    """The router hands the netsim samples of different links in no causal order: a UAV's
-    telemetry can come after the stage start its commit triggered. The coordinator's
-    StagePositions says where every UAV is, so the stage's messages are judged by that."""
+def _one_held_probe():
+    """Agents 0 and 1 at 0 and 1 in stage 0; agent 0 has committed (at 0 in stage 1), agent
+    1 not yet; agent 0's stage-1 probe to agent 1 is held. Returns (core, probe)."""
     core = _core()
     for i in (0, 1):
         core.on_telemetry(i, _at(i, float(i), 0), 0.0)
@@ -447,6 +446,14 @@ def test_the_stage_start_says_where_everyone_is():
     core.on_telemetry(0, _at(0, 0.0, 1), 0.1)
     p = ack(0, 1, stage=1, seq=1)
     assert core.on_radio(0, p, 0.2) == []  # held: agent 1's stage-1 place unknown
+    return core, p
+
+
+def test_the_stage_start_says_where_everyone_is():
+    """The router hands the netsim samples of different links in no causal order: a UAV's
+    telemetry can come after the stage start its commit triggered. The coordinator's
+    StagePositions says where every UAV is, so the stage's messages are judged by that."""
+    core, p = _one_held_probe()
     core.on_stage(_start(core, 1, a1=3.0), 0.3)  # agent 1 moved to 3.0; its telemetry is late
     assert core.take_released() == []  # 3 apart: out of range (2.0), not judged by 1.0
     assert core.on_radio(1, ack(1, 0, stage=1, seq=2), 0.4) == []  # dropped too
@@ -470,13 +477,7 @@ def test_the_stage_start_says_where_everyone_is():
 def test_held_messages_go_at_the_start_of_their_stage():
     """A neighbour that never reports its next position (it crashed, or is late) does not
     keep a message forever: the stage's start routes it with the positions known."""
-    core = _core()
-    for i in (0, 1):
-        core.on_telemetry(i, _at(i, float(i), 0), 0.0)
-    core.on_stage(_start(core, 0), 0.0)
-    core.on_telemetry(0, _at(0, 0.0, 1), 0.1)
-    p = ack(0, 1, stage=1, seq=1)
-    assert core.on_radio(0, p, 0.2) == []
+    core, p = _one_held_probe()
     core.on_stage(_start(core, 1), 0.3)
     assert core.take_released() == [(0.0, 1, p)]  # agent 1 still at 1.0: in range
 
