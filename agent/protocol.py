@@ -37,11 +37,12 @@ stage in the chain protocols instead of 8 (two beacons, their two acks, the forw
 backward) and 10 in best leader instead of 14 (the beacons and their acks, two sweeps, two
 sums, the contingency update and its ack). A retransmitted copy is acknowledged explicitly
 at once (its sender is waiting longer than a round trip), and so are a backward that does
-not make its receiver probe the next stage and sums after the final stage or a commit. A message of a *later* stage is held (bounded)
-until that stage starts — a neighbour may start a stage before us, as real processes
-receive the StageStart at different times — and a forward held so is acknowledged by the
-backward that eventually answers it, as if it had come after the start; a message of an
-*earlier* stage is dropped and counted (``stale``);
+not make its receiver probe the next stage, and sums after the final stage or after a
+commit. A message of a *later* stage is held (bounded) until that stage starts — a
+neighbour may start a stage before us, as real processes receive the StageStart at
+different times — and a forward or sweep held so is acknowledged by the answer that
+eventually follows, as if it had come after the start; a message of an *earlier* stage is
+dropped and counted (``stale``);
 so are messages not addressed to this agent or not from a chain neighbour.
 
 What is safe. With faults that start and end at stage boundaries (link down, one-way or
