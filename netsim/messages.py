@@ -426,6 +426,22 @@ class Message:
     def _check(self) -> None:
         """Cross-field checks of a kind (override); raise MessageError."""
 
+    @classmethod
+    def _from_checked(cls, values: dict[str, Any]) -> Message:
+        """Build from values each already validated by its spec (what :func:`decode` has):
+        only the cross-field checks run, not every field's validation a second time (it was
+        a third of a decode)."""
+        msg = object.__new__(cls)
+        set_ = object.__setattr__
+        for name, value in values.items():
+            set_(msg, name, value)
+        dims: dict[str, int] = {}
+        for name, s in cls._BODY:
+            if isinstance(s, Array):
+                s.check_dims(values[name], name, dims)
+        msg._check()
+        return msg
+
     @property
     def header(self) -> Header:
         """The envelope of this message (``mac`` is None: signing is a property of bytes)."""
@@ -791,10 +807,12 @@ def decode(data: bytes, key: bytes | None = None) -> Message:
     if set(body) != set(names):
         raise MessageError(f"{header.kind}: body fields {sorted(map(str, body))} "
                            f"are not {sorted(names)}", "malformed")
-    kwargs = {name: s.from_wire(body[name], name) for name, s in cls._BODY}
+    # from_wire validates each value as construction would (the header: _header_from).
+    values = {"mission": header.mission, "sender": header.sender, "recipient": header.recipient,
+              "stage": header.stage, "seq": header.seq}
+    values.update((name, s.from_wire(body[name], name)) for name, s in cls._BODY)
     try:
-        return cls(mission=header.mission, sender=header.sender, recipient=header.recipient,
-                   stage=header.stage, seq=header.seq, **kwargs)
+        return cls._from_checked(values)
     except MessageError:
         raise
     except (TypeError, ValueError, OverflowError) as exc:
