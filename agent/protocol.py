@@ -31,18 +31,20 @@ processes one copy (duplicates are dropped by sender, stage and sequence number)
 acknowledges with an :class:`Ack`, except where the protocol's next message already says it
 arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers, best
 leader's :class:`LeaderSums` the :class:`LeaderSweep` that passed its sender on the way to
-the segment's end, and a neighbour's next-stage beacon (it committed) our
-:class:`ChainBackward` or :class:`LeaderSums`. A fault-free link then carries 6 messages a
-stage in the chain protocols instead of 8 (two beacons, their two acks, the forward and the
-backward) and 10 in best leader instead of 14 (the beacons and their acks, two sweeps, two
-sums, the contingency update and its ack). A retransmitted copy is acknowledged explicitly
-at once (its sender is waiting longer than a round trip), and so are a backward that does
-not make its receiver probe the next stage, and sums after the final stage or after a
-commit. A message of a *later* stage is held (bounded) until that stage starts — a
-neighbour may start a stage before us, as real processes receive the StageStart at
-different times — and a forward or sweep held so is acknowledged by the answer that
-eventually follows, as if it had come after the start; a message of an *earlier* stage is
-dropped and counted (``stale``);
+the segment's end, and the left neighbour's next-stage beacon (it committed) our
+:class:`ChainBackward`. A fault-free link then carries 6 messages a stage in the chain
+protocols instead of 8 (two beacons, their two acks, the forward and the backward) and 12
+in best leader instead of 14 (the beacons and their acks, two sweeps, two sums and their
+acks, the contingency update and its ack). Such an answer can be a round trip to the
+segment's end away, longer than the sender's retransmission interval in a long chain or a
+slow stage: if it has not gone out within half that interval the Ack is sent after all
+(deferred, from :meth:`AgentProtocol.tick`). A retransmitted copy is acknowledged explicitly
+at once, and so is a backward that does not make its receiver probe the next stage. A
+message of a *later* stage is held (bounded) until that stage starts — a neighbour may start
+a stage before us, as real processes receive the StageStart at different times — and a
+forward or sweep held so is acknowledged by the answer that follows (or deferred), as if it
+had come after the start; a message of an *earlier* stage is dropped and counted
+(``stale``);
 so are messages not addressed to this agent or not from a chain neighbour.
 
 What is safe. With faults that start and end at stage boundaries (link down, one-way or
@@ -230,6 +232,10 @@ class AgentProtocol:
         # Links of stage ``_early_stage`` probed on committing the stage before it.
         self._early: dict[int, tuple[_Link, Send]] = {}
         self._early_stage: int | None = None
+        # Acks deferred because an answer should say it (see _defer_ack): (peer, stage, seq)
+        # -> (due time, the Ack to send then, the kind of our answer that makes it needless).
+        self._deferred: dict[tuple[int, int, int], tuple[float, Send, str]] = {}
+        self._ack_delay_s: float | None = None
 
     # -- events --------------------------------------------------------------------------
 
@@ -251,6 +257,8 @@ class AgentProtocol:
         self.final = bool(final)
         self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
                                    max(1e-6, self.timing.retransmit_fraction * budget_s))
+        self._ack_delay_s = 0.5 * st.retransmit_s
+        self._deferred = {k: v for k, v in self._deferred.items() if k[1] >= stage - 1}
         self._seen = {k for k in self._seen if k[1] >= stage}
         early = self._early if self._early_stage == stage else {}
         self._early, self._early_stage = {}, None
@@ -315,38 +323,71 @@ class AgentProtocol:
                 return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
-            if isinstance(msg, (ChainForward, LeaderSweep)):
-                out = []  # our answer will acknowledge it once its stage starts here
+            if out and isinstance(msg, (ChainForward, LeaderSweep)):
+                # Our answer will acknowledge it once its stage starts here.
+                return self._defer_ack(msg, out[0], now)
             return self._count_acks(out)
         result = self._dispatch(msg, now)
-        if out and (answered or self._acked_by(msg, result)):
+        if out and self._acked_by(msg, result):
             out = []  # the answer acknowledges it
+        elif out and answered:
+            return self._defer_ack(msg, out[0], now) + result
         return self._count_acks(out) + result
 
     def _count_acks(self, out: list[Output]) -> list[Output]:
         self.counters["sent_ack"] += len(out)
         return out
 
+    #: The kind of our answer that acknowledges a message of each kind (see _will_answer).
+    _ANSWER = {"chain_forward": "chain_backward", "leader_sweep": "leader_sums"}
+
+    def _defer_ack(self, msg: Message, ack: Send, now: float) -> list[Output]:
+        """Leave the Ack of ``msg`` to our answer, unless that is not sent within half the
+        sender's retransmission interval: then the Ack goes after all (from :meth:`tick`).
+        An answer can be a whole round trip to the segment's end away (a long chain, a slow
+        stage); without the bound its sender would retransmit meanwhile."""
+        if self._ack_delay_s is None:
+            return self._count_acks([ack])  # no stage yet: no interval known
+        due = now + self._ack_delay_s
+        self._deferred[(msg.sender, msg.stage, msg.seq)] = (due, ack, self._ANSWER[msg.KIND])
+        return [WakeAt(due)]
+
+    def _answered(self, send: Send) -> None:
+        """``send`` is going out: acks it makes needless are dropped."""
+        kind = send.message.KIND
+        for key, (_, _, answer) in list(self._deferred.items()):
+            if key[0] == send.recipient and answer == kind:
+                del self._deferred[key]
+                self.counters["implied_ack_sent"] += 1
+
+    def _due_acks(self, now: float) -> list[Output]:
+        out: list[Output] = []
+        for key, (due, ack, _) in list(self._deferred.items()):
+            if due <= now:
+                del self._deferred[key]
+                out.append(ack)
+                self.counters["deferred_ack"] += 1
+        return self._count_acks(out)
+
     def _will_answer(self, msg: Message) -> bool:
-        """Whether a later message of ours will tell the sender of ``msg`` (a first copy, of
-        this stage, before we handle it) that it arrived, so no :class:`Ack` is needed: the
-        backward answers a forward, the sums a sweep, and the beacon of the next stage —
-        sent when we commit, which we have not yet — the sums (not after the final stage)."""
-        if msg.stage != self.stage:
-            return False
-        if isinstance(msg, LeaderSums):
-            return not self.final and not self.committed
-        return isinstance(msg, LeaderSweep)
+        """Whether a later message of ours should tell the sender of ``msg`` (a first copy, of
+        this stage, before we handle it) that it arrived, so its Ack can wait for it (see
+        :meth:`_defer_ack`): the backward answers a forward, the sums a sweep.
+
+        Not the sums themselves: our next-stage beacon would say we committed, but the netsim
+        holds it until its recipient (the sender of the sums) has committed too, which in
+        best leader can be long after (it may be waiting for the other sums)."""
+        return msg.stage == self.stage and isinstance(msg, (ChainForward, LeaderSweep))
 
     def _acked_by(self, msg: Message, result: list[Output]) -> bool:
-        """Whether the outputs of handling ``msg`` (a first copy, of this stage) tell its
-        sender that it arrived, so no :class:`Ack` is needed."""
-        if isinstance(msg, ChainForward):
-            return True  # answered by our ChainBackward; a retransmitted copy is acked at once
-        if isinstance(msg, ChainBackward):
-            return any(isinstance(o, Send) and o.recipient == msg.sender and isinstance(o.message, Beacon)
-                       and o.message.stage == msg.stage + 1 for o in result)
-        return False
+        """Whether the outputs of handling ``msg`` (a first copy, of this stage) already
+        answer it, so no :class:`Ack` is needed: the answer of :meth:`_will_answer`, or for a
+        backward the next stage's beacon to its sender."""
+        answer = "beacon" if isinstance(msg, ChainBackward) else self._ANSWER.get(msg.KIND)
+        if answer is None:
+            return False
+        return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == answer
+                   and (answer != "beacon" or o.message.stage == msg.stage + 1) for o in result)
 
     def _implied_ack(self, msg: Message) -> None:
         """The acknowledgement a chain message carries for one of ours (see the module docstring)."""
@@ -358,8 +399,8 @@ class AgentProtocol:
             kinds, stage, attempt = ("chain_forward",), msg.stage, msg.attempt
         elif isinstance(msg, LeaderSums):  # sent after our sweep passed it (same attempt)
             kinds, stage, attempt = ("leader_sweep",), msg.stage, msg.attempt
-        elif isinstance(msg, Beacon):  # the neighbour committed: it has our backward or sums
-            kinds, stage, attempt = ("chain_backward", "leader_sums"), msg.stage - 1, None
+        elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
+            kinds, stage, attempt = ("chain_backward",), msg.stage - 1, None
         else:
             return
         for seq, p in list(st.outbox.items()):
@@ -390,11 +431,12 @@ class AgentProtocol:
     def tick(self, now: float) -> list[Output]:
         """Timers: retransmissions, the probe time and the deadline."""
         st = self.st
+        acks = self._due_acks(now) if self._deferred else []
         if st is None or now >= st.deadline and self.committed:
-            return []
+            return acks
         if now >= st.deadline:
-            return self._commit_contingency("deadline", now)
-        out: list[Output] = []
+            return acks + self._commit_contingency("deadline", now)
+        out: list[Output] = acks
         if now >= st.probe_at and not self.committed:
             for link in st.links.values():
                 if link.status is None:
@@ -448,6 +490,8 @@ class AgentProtocol:
     def _send(self, send: Send, now: float) -> list[Output]:
         st = self.st
         self.counters[f"sent_{send.message.KIND}"] += 1
+        if self._deferred:
+            self._answered(send)
         if st is not None and send.message.KIND in RELIABLE:
             st.outbox[send.message.seq] = _Pending(send, now + st.retransmit_s)
             return [send, WakeAt(min(now + st.retransmit_s, st.deadline))]

@@ -18,10 +18,10 @@ PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sum
 
 def implied_acks(algorithm: str, n: int, final: bool) -> int:
     """Planning messages of a fault-free stage acknowledged by the answer, not by an Ack: in
-    the chain rounds the backward answers the forward, in best leader the sums answer both
-    sweeps; the next stage's beacon answers the backward, or both sums, except after the
-    final stage (no beacon follows it)."""
-    answered, by_beacon = (2, 2) if algorithm == "best-leader" else (1, 1)
+    the chain rounds the backward answers the forward, and the next stage's beacon the
+    backward except after the final stage (no beacon follows it); in best leader the sums
+    answer both sweeps."""
+    answered, by_beacon = (2, 0) if algorithm == "best-leader" else (1, 1)
     return (n - 1) * (answered + (0 if final else by_beacon))
 
 
@@ -144,6 +144,35 @@ def test_uneven_delivery_changes_neither_plans_nor_message_counts(algorithm: str
         held += sum(a["counters"].get("held_future", 0) for a in uneven.agents) - \
             sum(a["counters"].get("held_future", 0) for a in even.agents)
     assert held > 0, "jitter never made a message arrive before its stage: raise it"
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
+def test_an_answer_slower_than_the_retransmission_interval_is_acked_in_time(algorithm: str) -> None:
+    """Where an answer acknowledges a message (see implied_acks), it may be a whole round trip
+    to the segment's end away: here 2 ms hops against a 10 ms retransmission interval (1 % of
+    a 1 s budget), so a long chain's first forward waits about 28 ms for its backward. Its Ack
+    then goes after half the interval instead, so nothing is retransmitted; every deferred
+    Ack is one more than the fault-free count, and the plans stay the centralised ones."""
+    deferred = 0
+    for seed in range(30):
+        spec, field, pos, stages = random_mission(seed)
+        n = pos.shape[0]
+        result = run_lattice_memory_mission(
+            spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm, stages=stages,
+            comm_range=spec.max_separation, latency_s=1e-3, budget_s=1.0,
+        )
+        assert np.array_equal(result.trajectory, centralised(spec, field, pos, algorithm, stages)), f"seed {seed}"
+        assert sum(a["counters"].get("retransmit", 0) for a in result.agents) == 0, f"seed {seed}"
+        if any(a["counters"].get("fallback", 0) for a in result.agents):
+            continue
+        late = sum(a["counters"].get("deferred_ack", 0) for a in result.agents)
+        deferred += late
+        acks = sum(result.netsim["kinds"]["per_stage"][str(k)]["ack"] for k in range(stages))
+        kinds = result.netsim["kinds"]["totals"]
+        expected = sum(kinds.get(kind, 0) for kind in ("beacon", "contingency_update", *PLANNING_KINDS)) \
+            - sum(implied_acks(algorithm, n, final=k == stages - 1) for k in range(stages))
+        assert acks == expected + late, f"seed {seed}"
+    assert deferred > 0, "no answer was slower than half the interval: lengthen the hops"
 
 
 def test_fallback_round_matches_centralised_fallback() -> None:

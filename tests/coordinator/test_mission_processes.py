@@ -172,8 +172,8 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
     for k, s in enumerate(per):
         # Beacons both ways and the round, each acknowledged; by an Ack or by the answer: the
         # backward answers the forward, best leader's sums both sweeps, and the next stage's
-        # beacon the backward or both sums (see tests/agent/test_protocols_memory.py).
-        answered, by_beacon = (2, 2) if algorithm == "best-leader" else (1, 1)
+        # beacon the backward (see tests/agent/test_protocols_memory.py).
+        answered, by_beacon = (2, 0) if algorithm == "best-leader" else (1, 1)
         implied = (n - 1) * (answered + (by_beacon if k < stages - 1 else 0))
         floor = 2 * (2 * (n - 1) + planning) - implied
         assert s["dropped_range"] == 0 and s["dropped_fault"] == 0, (k, s)
