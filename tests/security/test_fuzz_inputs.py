@@ -81,10 +81,16 @@ def fly_on(team: Team, stage: int, algorithm: str, up: tuple[bool, bool]) -> Non
     """Finish ``stage`` by its deadline, then fly two more stages, with the left/right link
     up or (no beacon) down: stored state from hostile input is used in later stages."""
     p = team.protocol
-    team.transport.advance(team.transport.t + 2.0)  # past the deadline
+    # Past the deadline: the harness's (1 s), or a longer one an authentic hostile StageStart
+    # set; one of more than a minute is not waited for (the next stage supersedes it below).
+    end, waited = team.transport.t + 2.0, True
+    if p.st is not None and not p.committed and p.st.deadline > end:
+        waited = p.st.deadline <= end + 60.0
+        end = p.st.deadline + 1e-3 if waited else end
+    team.transport.advance(end)
     if team.runner.done:  # an authentic Shutdown got through: nothing more to fly
         return
-    if stage >= 0:
+    if stage >= 0 and waited:
         assert p.committed, "the agent did not commit by the deadline"
     for k in (stage + 1, stage + 2):
         if team.runner.done:
