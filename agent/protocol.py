@@ -671,12 +671,14 @@ class AgentProtocol:
             self.counters["contingency"] += 1
         out: list[Output] = [Committed(self.stage, plan, contingency, detail, self.attempt,
                                        self._link_view(self.index - 1), self._link_view(self.index + 1))]
-        return out + self._probe_next(now)
+        return out + self._probe_next()
 
-    def _probe_next(self, now: float) -> list[Output]:
+    def _probe_next(self) -> list[Output]:
         """Beacons of the next stage, sent on committing this one (see the module docstring).
-        Retransmitted from this stage's outbox until acknowledged; :meth:`begin_stage`
-        takes them over."""
+        Not retransmitted before that stage starts: until the neighbour commits too the
+        netsim holds them (their range is that of the next stage), so an early copy would
+        only queue behind the first; :meth:`begin_stage` retransmits one not yet
+        acknowledged."""
         st = self.st
         if self.final or st is None:
             return []
@@ -689,7 +691,8 @@ class AgentProtocol:
                 send = Send(peer, Beacon(**header, contingency=self.contingency))
                 beacon = send.message
                 self._early[peer] = (_Link(peer, beacon_seq=beacon.seq), send)
-                out += self._send(send, now)
+                self.counters["sent_beacon"] += 1
+                out.append(send)
         return out
 
     def _commit_contingency(self, why: str, now: float) -> list[Output]:
