@@ -65,8 +65,7 @@ import numpy as np
 
 import dataclasses
 
-from netsim.messages import (Ack, Beacon, ChainBackward, ChainForward, ContingencyUpdate, LeaderSums, LeaderSweep,
-                             Message, Restart)
+from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Message, Restart
 
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
@@ -305,7 +304,6 @@ class AgentProtocol:
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
         key = (msg.sender, msg.stage, msg.seq)
         first = key not in self._seen
-        answered = first and self._will_answer(msg)
         if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
             ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
                       seq=next(self._seq), acked_seq=msg.seq)
@@ -323,14 +321,14 @@ class AgentProtocol:
                 return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
-            if out and isinstance(msg, (ChainForward, LeaderSweep)):
+            if out and msg.KIND in self._ANSWER:
                 # Our answer will acknowledge it once its stage starts here.
                 return self._defer_ack(msg, out[0], now)
             return self._count_acks(out)
         result = self._dispatch(msg, now)
         if out and self._acked_by(msg, result):
             out = []  # the answer acknowledges it
-        elif out and answered:
+        elif out and msg.KIND in self._ANSWER:
             return self._defer_ack(msg, out[0], now) + result
         return self._count_acks(out) + result
 
@@ -338,8 +336,13 @@ class AgentProtocol:
         self.counters["sent_ack"] += len(out)
         return out
 
-    #: The kind of our answer that acknowledges a message of each kind (see _will_answer).
+    #: Kinds whose Ack waits for our answer (see :meth:`_defer_ack`), and that answer's kind:
+    #: the backward answers a forward, the sums a sweep. Not the sums themselves: our
+    #: next-stage beacon would say we committed, but the netsim holds it until its recipient
+    #: (the sender of the sums) has committed too, which in best leader can be long after.
     _ANSWER = {"chain_forward": "chain_backward", "leader_sweep": "leader_sums"}
+    #: The other way round: what a message of each answering kind acknowledges of ours.
+    _ANSWERS_TO = {answer: kind for kind, answer in _ANSWER.items()}
 
     def _defer_ack(self, msg: Message, ack: Send, now: float) -> list[Output]:
         """Leave the Ack of ``msg`` to our answer, unless that is not sent within half the
@@ -369,19 +372,9 @@ class AgentProtocol:
                 self.counters["deferred_ack"] += 1
         return self._count_acks(out)
 
-    def _will_answer(self, msg: Message) -> bool:
-        """Whether a later message of ours should tell the sender of ``msg`` (a first copy, of
-        this stage, before we handle it) that it arrived, so its Ack can wait for it (see
-        :meth:`_defer_ack`): the backward answers a forward, the sums a sweep.
-
-        Not the sums themselves: our next-stage beacon would say we committed, but the netsim
-        holds it until its recipient (the sender of the sums) has committed too, which in
-        best leader can be long after (it may be waiting for the other sums)."""
-        return msg.stage == self.stage and isinstance(msg, (ChainForward, LeaderSweep))
-
     def _acked_by(self, msg: Message, result: list[Output]) -> bool:
         """Whether the outputs of handling ``msg`` (a first copy, of this stage) already
-        answer it, so no :class:`Ack` is needed: the answer of :meth:`_will_answer`, or for a
+        answer it, so no :class:`Ack` is needed: the answer of :attr:`_ANSWER`, or for a
         backward the next stage's beacon to its sender."""
         answer = "beacon" if isinstance(msg, ChainBackward) else self._ANSWER.get(msg.KIND)
         if answer is None:
@@ -395,10 +388,8 @@ class AgentProtocol:
         if st is None:
             return
         attempt: int | None
-        if isinstance(msg, ChainBackward):  # answers our forward of its stage and attempt
-            kinds, stage, attempt = ("chain_forward",), msg.stage, msg.attempt
-        elif isinstance(msg, LeaderSums):  # sent after our sweep passed it (same attempt)
-            kinds, stage, attempt = ("leader_sweep",), msg.stage, msg.attempt
+        if msg.KIND in self._ANSWERS_TO:  # answers ours of its stage and attempt
+            kinds, stage, attempt = (self._ANSWERS_TO[msg.KIND],), msg.stage, getattr(msg, "attempt", 0)
         elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
             kinds, stage, attempt = ("chain_backward",), msg.stage - 1, None
         else:
@@ -504,8 +495,7 @@ class AgentProtocol:
             if probe is None or probe[0].beacon_seq != msg.acked_seq or probe[0].acked:
                 self.counters["duplicate_ack"] += 1
                 return
-            probe[0].acked = True
-            st.outbox.pop(msg.acked_seq, None)
+            probe[0].acked = True  # not in the outbox: begin_stage retransmits it if unacked
             return
         if st is None or msg.stage != st.stage:
             self.counters["stale_ack"] += 1
@@ -602,7 +592,7 @@ class AgentProtocol:
             return []
         seg = self._segment()
         if seg.first and seg.last and seg.fixed is not None:
-            return self._commit(seg.fixed, True, "isolated: contingency", now)
+            return self._commit(seg.fixed, True, "isolated: contingency")
         try:
             self.round = make_round(self.algorithm, self._context(seg))
             out = self._apply(self.round.start(), now)
@@ -637,7 +627,7 @@ class AgentProtocol:
                     self._told_left = True
                 out += self._send(o, now)
             elif isinstance(o, Decide):
-                out += self._commit(o.plan, False, o.detail, now)
+                out += self._commit(o.plan, False, o.detail)
             elif isinstance(o, Fallback):
                 if self.attempt > 0:
                     continue  # the exact optimum failed too: the deadline flies the contingency
@@ -659,7 +649,7 @@ class AgentProtocol:
         msg = ContingencyUpdate(**self._header(self.index - 1), contingency=self.contingency)
         return self._send(Send(self.index - 1, msg), now)
 
-    def _commit(self, plan: np.ndarray, contingency: bool, detail: str, now: float) -> list[Output]:
+    def _commit(self, plan: np.ndarray, contingency: bool, detail: str) -> list[Output]:
         if self.committed:
             return []
         plan = np.asarray(plan, dtype=np.float64)
@@ -679,8 +669,7 @@ class AgentProtocol:
         netsim holds them (their range is that of the next stage), so an early copy would
         only queue behind the first; :meth:`begin_stage` retransmits one not yet
         acknowledged."""
-        st = self.st
-        if self.final or st is None:
+        if self.final or self.st is None:
             return []
         out: list[Output] = []
         self._early, self._early_stage = {}, self.stage + 1
@@ -689,14 +678,13 @@ class AgentProtocol:
                 header = self._header(peer)
                 header["stage"] = self.stage + 1
                 send = Send(peer, Beacon(**header, contingency=self.contingency))
-                beacon = send.message
-                self._early[peer] = (_Link(peer, beacon_seq=beacon.seq), send)
+                self._early[peer] = (_Link(peer, beacon_seq=header["seq"]), send)
                 self.counters["sent_beacon"] += 1
                 out.append(send)
         return out
 
     def _commit_contingency(self, why: str, now: float) -> list[Output]:
-        out = self._commit(self.contingency, True, f"contingency ({why})", now)
+        out = self._commit(self.contingency, True, f"contingency ({why})")
         if out and not self._told_left and self.st is not None:
             out += self._tell_left(now)
         return out

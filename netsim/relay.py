@@ -151,16 +151,15 @@ class Relay:
                 core.on_telemetry(keys.last_id(key), payload, t)
             except NetsimError:
                 core._reject("telemetry")
-            for delay, dst, held in core.take_released():
-                self._forward(dst, held, delay, t)
         elif kind == "stage":
             core.on_stage(payload, t)
-            for delay, dst, held in core.take_released():
-                self._forward(dst, held, delay, t)
         elif kind == "fault":
             err = core.on_fault(payload, t)
             if err:
                 print(f"netsim: fault command refused: {err}", file=sys.stderr)
+        # Telemetry and stage starts release held next-stage messages (empty otherwise).
+        for delay, dst, held in core.take_released():
+            self._forward(dst, held, delay, t)
 
     def _forward(self, dst: int, payload: bytes, delay: float, t: float) -> None:
         if delay <= 0.0:

@@ -251,8 +251,8 @@ class NetsimCore:
         return 8 * self.link.n_agents + 256
 
     def _early(self, src: int, dst: int, stage: int) -> bool:
-        """Whether a message of ``stage`` must wait: it belongs to the stage after the
-        current one, and an end's position for that stage is not known yet.
+        """Whether a message of ``stage`` must wait: it belongs to a stage not started yet,
+        and an end's position for that stage is not known yet.
 
         Agents probe the next stage's links as soon as they commit (see
         :mod:`agent.protocol`), when a neighbour may not have committed, so its position
@@ -271,6 +271,10 @@ class NetsimCore:
         a, b = self.link.latest_stage(src), self.link.latest_stage(dst)
         return a is None or b is None or a < stage or b < stage
 
+    def _dimensions(self) -> set[int]:
+        """Lengths of the positions known (one, once any is: a mismatch is refused)."""
+        return {len(p) for i in range(self.link.n_agents) if (p := self.link.position(i)) is not None}
+
     def _release(self, t: float) -> None:
         if not self._held:
             return
@@ -278,7 +282,7 @@ class NetsimCore:
         keep = []
         for entry in self._held:
             stage, src, dst, payload = entry
-            if stage > self.stage_clock and self._early(src, dst, stage):
+            if self._early(src, dst, stage):
                 keep.append(entry)
                 continue
             for d in self.link.route(src, dst, stage, now, len(payload)).delays:
@@ -303,7 +307,7 @@ class NetsimCore:
                 or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
             self._reject("telemetry")
             return None
-        dims = {len(p) for i in range(self.link.n_agents) if (p := self.link.position(i)) is not None}
+        dims = self._dimensions()
         if dims and msg.position.shape[0] not in dims:
             self._reject("telemetry_dimension")
             return None
@@ -329,7 +333,7 @@ class NetsimCore:
                 or msg.positions.shape[0] != n:
             self._reject("stage_positions")
             return None
-        dims = {len(p) for i in range(n) if (p := self.link.position(i)) is not None}
+        dims = self._dimensions()
         if dims and msg.positions.shape[1] not in dims:
             self._reject("stage_positions")
             return None
