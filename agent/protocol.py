@@ -8,17 +8,22 @@ touches a socket or a clock; :mod:`agent.runner` binds it to a transport.
 
 A stage, for one agent
 ----------------------
-1. **Link sensing.** The agent sends a :class:`Beacon` (carrying its contingency) to
-   each chain neighbour. A link is *up* for the stage once the neighbour's beacon has
-   arrived *and* our own beacon has been acknowledged, so both directions work; it is
-   *down* if that has not happened within the probe time (``probe_fraction`` of the
-   stage budget) or the neighbour's liveliness token is gone. The beacons of stage
-   ``k + 1`` go out as soon as the agent commits stage ``k`` (unless the coordinator
-   said ``k`` is the final stage), not when ``k + 1`` starts: the exchange then runs
-   while the rest of the team finishes ``k``, and a stage usually starts with its links
-   decided, so planning begins at once. The netsim routes such an early beacon with the
-   positions of *its* stage (it holds it until both ends' telemetry for that stage is
-   in); the verdict is the same as if it had been sent at the start.
+1. **Link sensing.** A three-message handshake per link, carrying both ends'
+   contingencies: one end *opens* it with a :class:`Beacon`, the other *answers* with its
+   own (``answers`` = the opener's sequence number, which acknowledges it), and the opener
+   acknowledges the answer. A link is *up* for the stage once the neighbour's beacon has
+   arrived *and* our own has been acknowledged, so both directions work; it is *down* if
+   that has not happened within the probe time (``probe_fraction`` of the stage budget)
+   or the neighbour's liveliness token is gone, and a beacon that arrives after that gets
+   no answer. The end that opens is the one that commits the stage before later (the left
+   end in the chain rounds, the end further from the chain's middle in best leader, see
+   :meth:`AgentProtocol._opens`); if both open, each acknowledges the other's beacon.
+   The beacons of stage ``k + 1`` go out as soon as the agent commits stage ``k`` (unless
+   the coordinator said ``k`` is the final stage), not when ``k + 1`` starts: the
+   exchange then runs while the rest of the team finishes ``k``, and a stage usually
+   starts with its links decided, so planning begins at once. The netsim routes such an
+   early beacon with the positions of *its* stage (it holds it until both ends' telemetry
+   for that stage is in); the verdict is the same as if it had been sent at the start.
 2. **Planning.** Once both links are decided, the round of :mod:`agent.rounds` runs on
    this agent's segment (the agents between two down links). Planning messages that
    arrive earlier are held for it.
@@ -29,15 +34,19 @@ Reliability. Beacons and planning messages are retransmitted every
 ``retransmit_fraction`` of the budget until acknowledged or the stage ends; the receiver
 processes one copy (duplicates are dropped by sender, stage and sequence number) and
 acknowledges with an :class:`Ack`, except where the protocol's next message already says it
-arrived: a :class:`ChainBackward` acknowledges the :class:`ChainForward` it answers, best
-leader's :class:`LeaderSums` the :class:`LeaderSweep` that passed its sender on the way to
-the segment's end, and the left neighbour's next-stage beacon (it committed) our
-:class:`ChainBackward`. A fault-free link then carries 6 messages a stage in the chain
-protocols instead of 8 (two beacons, their two acks, the forward and the backward) and 12
-in best leader instead of 14 (the beacons and their acks, two sweeps, two sums and their
-acks, the contingency update and its ack). Such an answer can be a round trip to the
-segment's end away, longer than the sender's retransmission interval in a long chain or a
-slow stage: if it has not gone out within half that interval the Ack is sent after all
+arrived: the answering beacon acknowledges the opening one, the chain rounds' forward the
+answer to its sender's beacon (the forward goes only over a link its sender knows is up),
+a :class:`ChainBackward` the :class:`ChainForward` it answers, best leader's
+:class:`LeaderSums` the :class:`LeaderSweep` that passed its sender on the way to the
+segment's end, and the left neighbour's next-stage beacon (it committed) our
+:class:`ChainBackward`. A fault-free link then carries 4 messages a stage in the chain
+protocols (two beacons, the forward and the backward; 8 if every message had its own Ack)
+and 11 in best leader (two beacons and the Ack of the answer, two sweeps, two sums and
+their Acks, the contingency update and its Ack; 14 with an Ack for each). Best leader acks
+the answering beacon at once: the end that answered starts its leftward or rightward sweep
+only once it knows the link. An answer can be a round trip to the segment's end away,
+longer than the sender's retransmission interval in a long chain or a slow stage: if it
+has not gone out within half that interval the Ack is sent after all
 (deferred, from :meth:`AgentProtocol.tick`). A retransmitted copy is acknowledged explicitly
 at once, and so is a backward that does not make its receiver probe the next stage. A
 message of a *later* stage is held (bounded) until that stage starts — a neighbour may start
@@ -265,19 +274,23 @@ class AgentProtocol:
             if not alive:
                 st.links[peer] = _Link(peer, alive=False, status=LINK_DOWN)
             elif peer in early:
-                # Probed on our last commit: the beacon is out (and maybe acknowledged).
+                # Probed since our last commit: our beacon is out (and maybe acknowledged).
                 link, send = early[peer]
                 st.links[peer] = link
                 if not link.acked:
                     st.outbox[link.beacon_seq] = _Pending(send, now + st.retransmit_s)  # type: ignore[index]
                     out.append(WakeAt(min(now + st.retransmit_s, deadline)))
+                self._resolve(link)
             else:
                 link = st.links[peer] = _Link(peer)
-                beacon = Beacon(**self._header(peer), contingency=self.contingency)
-                link.beacon_seq = beacon.seq
-                out += self._send(Send(peer, beacon), now)
+                if self._opens(peer):
+                    beacon = Beacon(**self._header(peer), contingency=self.contingency)
+                    link.beacon_seq = beacon.seq
+                    self.counters["opened_link"] += 1
+                    out += self._send(Send(peer, beacon), now)
         pending, self._future = [m for m in self._future if m.stage == stage], [m for m in self._future if m.stage > stage]
         for msg in pending:
+            out += self._implied_ack(msg, now)
             out += self._dispatch(msg, now)
         out += self._maybe_start(now)
         if not self.committed:
@@ -296,7 +309,9 @@ class AgentProtocol:
         if isinstance(msg, Ack):
             self._on_ack(msg, now)
             return self._maybe_start(now)
-        self._implied_ack(msg)
+        if isinstance(msg, Beacon):
+            return self._on_beacon(msg, now)
+        started = self._implied_ack(msg, now)
         late_info = isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.stage < self.stage
         if late_info and msg.contingency is not None:
             # What a neighbour flies next stays true after our stage moved on (it may be
@@ -305,9 +320,7 @@ class AgentProtocol:
         key = (msg.sender, msg.stage, msg.seq)
         first = key not in self._seen
         if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info):
-            ack = Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
-                      seq=next(self._seq), acked_seq=msg.seq)
-            out.append(Send(msg.sender, ack))
+            out.append(Send(msg.sender, self._ack(msg)))
         if not first:
             self.counters["duplicate"] += 1
             return self._count_acks(out)
@@ -323,13 +336,13 @@ class AgentProtocol:
             self._future.append(msg)
             if out and msg.KIND in self._ANSWER:
                 # Our answer will acknowledge it once its stage starts here.
-                return self._defer_ack(msg, out[0], now)
+                return self._defer_ack(msg, out[0], now, (self._ANSWER[msg.KIND],))
             return self._count_acks(out)
-        result = self._dispatch(msg, now)
+        result = started + self._dispatch(msg, now)
         if out and self._acked_by(msg, result):
             out = []  # the answer acknowledges it
         elif out and msg.KIND in self._ANSWER:
-            return self._defer_ack(msg, out[0], now) + result
+            return self._defer_ack(msg, out[0], now, (self._ANSWER[msg.KIND],)) + result
         return self._count_acks(out) + result
 
     def _count_acks(self, out: list[Output]) -> list[Output]:
@@ -344,22 +357,27 @@ class AgentProtocol:
     #: The other way round: what a message of each answering kind acknowledges of ours.
     _ANSWERS_TO = {answer: kind for kind, answer in _ANSWER.items()}
 
-    def _defer_ack(self, msg: Message, ack: Send, now: float) -> list[Output]:
-        """Leave the Ack of ``msg`` to our answer, unless that is not sent within half the
-        sender's retransmission interval: then the Ack goes after all (from :meth:`tick`).
-        An answer can be a whole round trip to the segment's end away (a long chain, a slow
-        stage); without the bound its sender would retransmit meanwhile."""
+    #: What we send a right neighbour first in a stage, in each algorithm's round: it
+    #: acknowledges that neighbour's answer to our beacon (see :meth:`_on_beacon`).
+    _FIRST_RIGHTWARDS = ("chain_forward", "leader_sweep")
+
+    def _defer_ack(self, msg: Message, ack: Send, now: float, answers: tuple[str, ...]) -> list[Output]:
+        """Leave the Ack of ``msg`` to our answer (a message of one of the kinds ``answers``,
+        same stage, to its sender), unless that is not sent within half the sender's
+        retransmission interval: then the Ack goes after all (from :meth:`tick`). An answer
+        can be a whole round trip to the segment's end away (a long chain, a slow stage);
+        without the bound its sender would retransmit meanwhile."""
         if self._ack_delay_s is None:
             return self._count_acks([ack])  # no stage yet: no interval known
         due = now + self._ack_delay_s
-        self._deferred[(msg.sender, msg.stage, msg.seq)] = (due, ack, self._ANSWER[msg.KIND])
+        self._deferred[(msg.sender, msg.stage, msg.seq)] = (due, ack, answers)
         return [WakeAt(due)]
 
     def _answered(self, send: Send) -> None:
         """``send`` is going out: acks it makes needless are dropped."""
-        kind = send.message.KIND
-        for key, (_, _, answer) in list(self._deferred.items()):
-            if key[0] == send.recipient and answer == kind:
+        kind, stage = send.message.KIND, send.message.stage
+        for key, (_, _, answers) in list(self._deferred.items()):
+            if key[0] == send.recipient and key[1] == stage and kind in answers:
                 del self._deferred[key]
                 self.counters["implied_ack_sent"] += 1
 
@@ -382,24 +400,128 @@ class AgentProtocol:
         return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == answer
                    and (answer != "beacon" or o.message.stage == msg.stage + 1) for o in result)
 
-    def _implied_ack(self, msg: Message) -> None:
-        """The acknowledgement a chain message carries for one of ours (see the module docstring)."""
+    def _implied_ack(self, msg: Message, now: float) -> list[Output]:
+        """The acknowledgement a message carries for one of ours (see the module docstring).
+        Returns what follows when it completes a link's handshake (the round may start)."""
+        if msg.KIND in self._FIRST_RIGHTWARDS and msg.sender == self.index - 1:
+            # The left neighbour plans with us: it has our answer to its beacon.
+            link, early = self._find_link(msg.sender, msg.stage)
+            if link is not None and link.beacon_seq is not None and not link.acked:
+                link.acked = True
+                self.counters["implied_ack"] += 1
+                if not early and self.st is not None:
+                    self.st.outbox.pop(link.beacon_seq, None)
+                    self._resolve(link)
+                    return self._maybe_start(now)
+            return []
         st = self.st
         if st is None:
-            return
+            return []
         attempt: int | None
         if msg.KIND in self._ANSWERS_TO:  # answers ours of its stage and attempt
             kinds, stage, attempt = (self._ANSWERS_TO[msg.KIND],), msg.stage, getattr(msg, "attempt", 0)
         elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
             kinds, stage, attempt = ("chain_backward",), msg.stage - 1, None
         else:
-            return
+            return []
         for seq, p in list(st.outbox.items()):
             m = p.send.message
             if p.send.recipient == msg.sender and m.KIND in kinds and m.stage == stage \
                     and (attempt is None or getattr(m, "attempt", 0) == attempt):
                 del st.outbox[seq]
                 self.counters["implied_ack"] += 1
+        return []
+
+    # -- link sensing ----------------------------------------------------------------------
+
+    def _opens(self, peer: int) -> bool:
+        """Whether this agent opens the beacon handshake of its link to ``peer`` (the other
+        end answers). The end that commits the stage before later opens: its beacon is
+        answered at once (the netsim holds a beacon until both ends have committed), so that
+        end, the one the next stage waits for, knows the link two hops after its commit. In
+        the chain rounds the backward pass ends on the left, so the left end opens; best
+        leader's commits end at both ends of the chain, so the end further from its middle
+        opens (the left one on a tie)."""
+        left = min(self.index, peer)
+        if self.algorithm == "best-leader" and 2 * left + 2 > self.n_agents:
+            return self.index == left + 1
+        return self.index == left
+
+    def _find_link(self, peer: int, stage: int) -> tuple[_Link | None, bool]:
+        """Our link to ``peer`` for ``stage``, and whether it is one probed early (the stage
+        has not begun here)."""
+        st = self.st
+        if st is not None and stage == st.stage and stage == self.stage:
+            return st.links.get(peer), False
+        if stage == self._early_stage and peer in self._early:
+            return self._early[peer][0], True
+        return None, False
+
+    def _on_beacon(self, msg: Beacon, now: float) -> list[Output]:
+        """A neighbour's beacon: it opens the link's handshake (we answer it) or it is the
+        answer to ours (we acknowledge it)."""
+        key = (msg.sender, msg.stage, msg.seq)
+        if msg.stage < self.stage:
+            self.counters["duplicate" if key in self._seen else "stale"] += 1
+            return []
+        if key in self._seen:
+            self.counters["duplicate"] += 1  # a retransmitted copy: acknowledged at once
+            return self._count_acks([Send(msg.sender, self._ack(msg))])
+        self._seen.add(key)
+        self._implied_ack(msg, now)
+        link, early = self._find_link(msg.sender, msg.stage)
+        if link is None and msg.stage == self._early_stage:
+            link, early = _Link(msg.sender), True
+            self._early[msg.sender] = (link, None)  # type: ignore[assignment]
+        if link is None:  # a later stage: answered once it begins here
+            if len(self._future) >= MAX_BUFFERED:
+                self.counters["buffer_full"] += 1
+                return []
+            self.counters["held_future"] += 1
+            self._future.append(msg)
+            return []
+        return self._heard_beacon(link, msg, now, early)
+
+    def _heard_beacon(self, link: _Link, msg: Beacon, now: float, early: bool) -> list[Output]:
+        self._learn(msg.sender, msg.stage, msg.contingency)
+        if link.status == LINK_DOWN:
+            # Decided without it: answering now could make the neighbour see the link up.
+            self.counters["late_beacon"] += 1
+            return []
+        link.heard = True
+        out: list[Output] = []
+        if link.beacon_seq is None:
+            # It opens the handshake: our beacon answers it, and so acknowledges it.
+            header = self._header(msg.sender)
+            header["stage"] = msg.stage
+            send = Send(msg.sender, Beacon(**header, contingency=self.contingency, answers=msg.seq))
+            link.beacon_seq = send.message.seq
+            if early:
+                self._early[msg.sender] = (link, send)  # retransmitted once the stage begins
+                self.counters["sent_beacon"] += 1
+                out.append(send)
+            else:
+                out += self._send(send, now)
+        else:
+            if msg.answers == link.beacon_seq and not link.acked:
+                link.acked = True  # the answer to ours
+                self.counters["implied_ack"] += 1
+                if not early and self.st is not None:
+                    self.st.outbox.pop(link.beacon_seq, None)
+            ack = Send(msg.sender, self._ack(msg))
+            if msg.sender == self.index + 1 and self.algorithm != "best-leader":
+                # The chain rounds' forward to it follows (it has nothing to do before).
+                out += self._defer_ack(msg, ack, now, self._FIRST_RIGHTWARDS)
+            else:
+                out += self._count_acks([ack])
+        if not early:
+            self._resolve(link)
+            out += self._maybe_start(now)
+        return out
+
+    def _ack(self, msg: Message) -> Ack:
+        return Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
+                   seq=next(self._seq), acked_seq=msg.seq)
 
     def peer(self, index: int, alive: bool, now: float) -> list[Output]:
         """A chain neighbour's liveliness changed (its process died or came back)."""
@@ -526,13 +648,9 @@ class AgentProtocol:
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
             if isinstance(msg, ContingencyUpdate):
                 return []
-        if isinstance(msg, Beacon):
-            self._learn(msg.sender, msg.stage, msg.contingency)
+        if isinstance(msg, Beacon):  # held for this stage
             link = st.links.get(msg.sender)
-            if link is not None:
-                link.heard = True
-                self._resolve(link)
-            return self._maybe_start(now)
+            return [] if link is None else self._heard_beacon(link, msg, now, early=False)
         if self.committed:
             self.counters["late"] += 1
             return []
@@ -674,12 +792,13 @@ class AgentProtocol:
         out: list[Output] = []
         self._early, self._early_stage = {}, self.stage + 1
         for peer, alive in self._alive.items():
-            if alive:
+            if alive and self._opens(peer):
                 header = self._header(peer)
                 header["stage"] = self.stage + 1
                 send = Send(peer, Beacon(**header, contingency=self.contingency))
                 self._early[peer] = (_Link(peer, beacon_seq=header["seq"]), send)
                 self.counters["sent_beacon"] += 1
+                self.counters["opened_link"] += 1
                 out.append(send)
         return out
 

@@ -41,7 +41,7 @@ REJECTING_PROTOCOL_COUNTERS = ("not_neighbour", "wrong_mission", "buffer_full", 
 #: Protocol housekeeping that is normal on a lossy radio (reported apart: retransmitted
 #: copies, acks of what was already acknowledged, a stage that moved on).
 HOUSEKEEPING_COUNTERS = ("duplicate", "stale", "stale_ack", "duplicate_ack", "stale_stage_start", "stale_attempt",
-                         "retransmit", "held_future", "late")
+                         "retransmit", "held_future", "late", "late_beacon")
 REPORTED_PROTOCOL_COUNTERS = REJECTING_PROTOCOL_COUNTERS + HOUSEKEEPING_COUNTERS
 
 #: Stages from here on are refused: the stage after them must still be encodable.

@@ -1,8 +1,8 @@
 """Wire messages: the one module that defines what travels between processes.
 
 Every message is a frozen dataclass validated on construction and on decode. On the wire it is
-one msgpack array (``WIRE_VERSION = 4``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
-``final`` to ``stage_start``, 4 added ``stage_positions``)::
+one msgpack array (``WIRE_VERSION = 5``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
+``final`` to ``stage_start``, 4 added ``stage_positions``, 5 added ``answers`` to ``beacon``)::
 
     [version, kind, mission, sender, recipient, stage, seq, body, mac]
 
@@ -87,7 +87,7 @@ __all__ = [
     "load_key",
 ]
 
-WIRE_VERSION = 4
+WIRE_VERSION = 5
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 MAX_AGENT = 4095
 MAX_SEQ = 2**63 - 1
@@ -630,11 +630,14 @@ class Restart(Message):
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Beacon(Message):
     """Agent -> neighbour: link sensing for ``stage``, and the contingency ``(L, D)`` the
-    sender flies if the stage fails (acknowledged with :class:`Ack`). Sent as soon as the
-    sender has committed the stage before (or at the start of ``stage``)."""
+    sender flies if the stage fails. One end of a link opens the handshake (``answers = -1``)
+    as soon as it has committed the stage before (or at the start of ``stage``); the other
+    answers with its own beacon, ``answers`` = the opener's ``seq``, which acknowledges it.
+    The answer is acknowledged with an :class:`Ack` or by the opener's first planning message."""
 
     KIND: ClassVar[str] = "beacon"
     contingency: np.ndarray = spec(Array("f", shapes=((None, None),), nonempty=True))
+    answers: int = spec(Int(lo=-1, hi=MAX_SEQ), -1)
 
 
 @register

@@ -17,12 +17,14 @@ PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sum
 
 
 def implied_acks(algorithm: str, n: int, final: bool) -> int:
-    """Planning messages of a fault-free stage acknowledged by the answer, not by an Ack: in
-    the chain rounds the backward answers the forward, and the next stage's beacon the
-    backward except after the final stage (no beacon follows it); in best leader the sums
-    answer both sweeps."""
-    answered, by_beacon = (2, 0) if algorithm == "best-leader" else (1, 1)
-    return (n - 1) * (answered + (0 if final else by_beacon))
+    """Reliable messages of a fault-free stage, per link, acknowledged by the answer and not
+    by an Ack. Everywhere the beacon that answers a link's opening beacon. In the chain rounds
+    also: the forward answers that answer, the backward the forward, and the next stage's
+    opening beacon the backward (except after the final stage: no beacon follows it). In best
+    leader the sums answer both sweeps."""
+    if algorithm == "best-leader":
+        return (n - 1) * 3
+    return (n - 1) * (3 + (0 if final else 1))
 
 
 def random_mission(seed: int):
@@ -72,7 +74,8 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 kinds = result.netsim["kinds"]["per_stage"][str(k)]
                 planning = sum(v for kind, v in kinds.items() if kind in PLANNING_KINDS)
                 assert planning == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
-                # Link sensing: one beacon each way per link. After committing, each agent
+                # Link sensing: one beacon each way per link (the opening one and its
+                # answer). After committing, each agent
                 # tells its left neighbour its next contingency: inside ChainBackward for
                 # the chain rounds, in a ContingencyUpdate for best leader.
                 updates = kinds.get("contingency_update", 0)
@@ -81,7 +84,7 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 # Every reliable message is acknowledged exactly once, by an Ack or by the
                 # answer (see implied_acks).
                 implied = implied_acks(algorithm, n, final=k == stages - 1)
-                assert kinds["ack"] == planning + kinds["beacon"] + updates - implied, f"seed {seed} stage {k}"
+                assert kinds.get("ack", 0) == planning + kinds["beacon"] + updates - implied, f"seed {seed} stage {k}"
                 assert sum(a["counters"].get("implied_ack", 0) for a in result.agents) >= implied
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
                 assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates) - implied
@@ -167,7 +170,7 @@ def test_an_answer_slower_than_the_retransmission_interval_is_acked_in_time(algo
             continue
         late = sum(a["counters"].get("deferred_ack", 0) for a in result.agents)
         deferred += late
-        acks = sum(result.netsim["kinds"]["per_stage"][str(k)]["ack"] for k in range(stages))
+        acks = sum(result.netsim["kinds"]["per_stage"][str(k)].get("ack", 0) for k in range(stages))
         kinds = result.netsim["kinds"]["totals"]
         expected = sum(kinds.get(kind, 0) for kind in ("beacon", "contingency_update", *PLANNING_KINDS)) \
             - sum(implied_acks(algorithm, n, final=k == stages - 1) for k in range(stages))

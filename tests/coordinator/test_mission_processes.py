@@ -170,11 +170,9 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
     planning = per_link * (n - 1)
     mem = memory["messages"]["per_stage"]
     for k, s in enumerate(per):
-        # Beacons both ways and the round, each acknowledged; by an Ack or by the answer: the
-        # backward answers the forward, best leader's sums both sweeps, and the next stage's
-        # beacon the backward (see tests/agent/test_protocols_memory.py).
-        answered, by_beacon = (2, 0) if algorithm == "best-leader" else (1, 1)
-        implied = (n - 1) * (answered + (by_beacon if k < stages - 1 else 0))
+        # Beacons both ways and the round, each acknowledged by an Ack or by the answer (see
+        # implied_acks in tests/agent/test_protocols_memory.py).
+        implied = (n - 1) * (3 if algorithm == "best-leader" else 3 + (k < stages - 1))
         floor = 2 * (2 * (n - 1) + planning) - implied
         assert s["dropped_range"] == 0 and s["dropped_fault"] == 0, (k, s)
         assert s["delivered"] == s["sent"], (k, s)
