@@ -2,9 +2,10 @@
 
 :class:`AgentProtocol` takes events in — a stage start, a decoded radio message, a
 neighbour's liveliness, a timer tick, all stamped with the runner's ``now`` — and
-returns outputs: radio messages to send (:class:`~agent.rounds.Send`), the stage's
-committed plan (:class:`Committed`) and timer requests (:class:`WakeAt`). It never
-touches a socket or a clock; :mod:`agent.runner` binds it to a transport.
+returns outputs: radio messages to send (:class:`~agent.rounds.Send`) and the stage's
+committed plan (:class:`Committed`); :meth:`AgentProtocol.next_wake` says when it next needs a
+:meth:`~AgentProtocol.tick`. It never touches a socket or a clock; :mod:`agent.runner` binds it
+to a transport and keeps one timer armed at that time.
 
 A stage, for one agent
 ----------------------
@@ -79,7 +80,7 @@ from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Messa
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
 
-__all__ = ["Committed", "WakeAt", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", "LINK_DOWN", "LINK_UP"]
+__all__ = ["Committed", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", "LINK_DOWN", "LINK_UP"]
 
 #: Future-stage messages kept at most (beyond that they are dropped and counted).
 MAX_BUFFERED = 256
@@ -133,14 +134,7 @@ class Committed:
     right_link: int = LINK_NONE
 
 
-@dataclass(frozen=True)
-class WakeAt:
-    """Output: call :meth:`AgentProtocol.tick` at (runner) time ``at`` seconds."""
-
-    at: float
-
-
-Output = Send | Committed | WakeAt
+Output = Send | Committed
 
 
 @dataclass
@@ -279,7 +273,6 @@ class AgentProtocol:
                 st.links[peer] = link
                 if not link.acked:
                     st.outbox[link.beacon_seq] = _Pending(send, now + st.retransmit_s)  # type: ignore[index]
-                    out.append(WakeAt(min(now + st.retransmit_s, deadline)))
                 self._resolve(link)
             else:
                 link = st.links[peer] = _Link(peer)
@@ -293,8 +286,6 @@ class AgentProtocol:
             out += self._implied_ack(msg, now)
             out += self._dispatch(msg, now)
         out += self._maybe_start(now)
-        if not self.committed:
-            out += [WakeAt(st.probe_at), WakeAt(deadline)]
         return out
 
     def receive(self, msg: Message, now: float) -> list[Output]:
@@ -371,7 +362,7 @@ class AgentProtocol:
             return self._count_acks([ack])  # no stage yet: no interval known
         due = now + self._ack_delay_s
         self._deferred[(msg.sender, msg.stage, msg.seq)] = (due, ack, answers)
-        return [WakeAt(due)]
+        return []
 
     def _answered(self, send: Send) -> None:
         """``send`` is going out: acks it makes needless are dropped."""
@@ -543,6 +534,7 @@ class AgentProtocol:
 
     def tick(self, now: float) -> list[Output]:
         """Timers: retransmissions, the probe time and the deadline."""
+        self.counters["tick"] += 1
         st = self.st
         acks = self._due_acks(now) if self._deferred else []
         if st is None or now >= st.deadline and self.committed:
@@ -556,16 +548,31 @@ class AgentProtocol:
                     link.status = LINK_DOWN
                     self.counters["link_down"] += 1
             out += self._maybe_start(now)
-        nxt = None
         for p in st.outbox.values():
             if p.next_at <= now:
                 out.append(p.send)
                 p.next_at = now + st.retransmit_s
                 self.counters["retransmit"] += 1
-            nxt = p.next_at if nxt is None else min(nxt, p.next_at)
-        if nxt is not None and nxt < st.deadline:
-            out.append(WakeAt(nxt))
         return out
+
+    def next_wake(self) -> float | None:
+        """When :meth:`tick` is next needed (runner time, seconds), or None if never: the
+        earliest deferred Ack, retransmission before the deadline, probe time while a link is
+        undecided, and the deadline while the stage is uncommitted. Derived from the state
+        after every event, so a timer whose cause is gone (an acknowledged message, a decided
+        link) never fires: the runner keeps a single timer armed at this time."""
+        at = min((due for due, _, _ in self._deferred.values()), default=None)
+        st = self.st
+        if st is None:
+            return at
+        times = [p.next_at for p in st.outbox.values() if p.next_at < st.deadline]
+        if not self.committed:
+            times.append(st.deadline)
+            if any(link.status is None for link in st.links.values()):
+                times.append(st.probe_at)
+        if at is not None:
+            times.append(at)
+        return min(times, default=None)
 
     def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> bool:
         """After a restart: at the start of ``stage`` the UAV is at ``position`` and its
@@ -607,7 +614,6 @@ class AgentProtocol:
             self._answered(send)
         if st is not None and send.message.KIND in RELIABLE:
             st.outbox[send.message.seq] = _Pending(send, now + st.retransmit_s)
-            return [send, WakeAt(min(now + st.retransmit_s, st.deadline))]
         return [send]
 
     def _on_ack(self, msg: Ack, now: float) -> None:

@@ -29,9 +29,9 @@ import numpy as np
 from netsim.errors import MessageError, TransportError
 from netsim.messages import (COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode,
                              encode)
-from netsim.transport import Transport
+from netsim.transport import Timer, Transport
 
-from .protocol import RELIABLE, AgentProtocol, Committed, WakeAt
+from .protocol import RELIABLE, AgentProtocol, Committed
 from .rounds import Send
 
 __all__ = ["AgentRunner", "RADIO_KINDS"]
@@ -89,6 +89,9 @@ class AgentRunner:
         self.rejected: Counter[str] = Counter()
         self.done = False
         self.shutdown_reason = ""
+        # The one armed timer, at the protocol's next_wake() (see _arm).
+        self._timer: Timer | None = None
+        self._wake_at: float | None = None
 
     def rejection_summary(self) -> str:
         """What this agent refused so far (runner and protocol counters), as compact JSON."""
@@ -170,9 +173,22 @@ class AgentRunner:
             return []
 
     def _tick(self) -> None:
+        self._timer, self._wake_at = None, None
         if self.transport is not None and not self.done:
             now = self.transport.now()
             self._emit(self._guarded(self.protocol.tick, now), now)
+
+    def _arm(self) -> None:
+        """Keep one timer, at the protocol's next wake time: a timer per request would wake
+        the process for every acknowledged message's retransmission time too."""
+        at = self.protocol.next_wake()
+        if at == self._wake_at:
+            return
+        if self._timer is not None:
+            self._timer.cancel()
+        self._timer, self._wake_at = None, at
+        if at is not None and self.transport is not None:
+            self._timer = self.transport.call_later(max(0.0, at - self.transport.now()), self._tick)
 
     # -- outbound ----------------------------------------------------------------------
 
@@ -219,5 +235,5 @@ class AgentRunner:
                 )
                 if self.on_commit is not None:
                     self.on_commit(o)
-            elif isinstance(o, WakeAt):
-                self.transport.call_later(max(0.0, o.at - now), self._tick)
+        if not self.done:
+            self._arm()

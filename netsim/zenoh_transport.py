@@ -277,6 +277,8 @@ class ZenohTransport:
         n = 0
         while True:
             with self._tlock:
+                while self._timers and self._timers[0][2].cancelled:
+                    heapq.heappop(self._timers)  # so that poll does not wake up for it
                 if not self._timers:
                     return n, None
                 due, _, t = self._timers[0]

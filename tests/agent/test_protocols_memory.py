@@ -118,6 +118,21 @@ def test_links_are_probed_while_the_previous_stage_ends(algorithm: str) -> None:
 
 
 @pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
+def test_a_fault_free_mission_wakes_no_timer(algorithm: str) -> None:
+    """Retransmissions, probe times and deadlines are armed for what may go wrong; when nothing
+    does, every message is acknowledged and every link decided first, so the one timer each
+    runner keeps (at the protocol's next_wake) never fires, and none is left armed."""
+    for seed in range(20):
+        spec, field, pos, stages = random_mission(seed)
+        result = run_lattice_memory_mission(
+            spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm,
+            stages=stages, comm_range=spec.max_separation,
+        )
+        assert np.array_equal(result.trajectory, centralised(spec, field, pos, algorithm, stages)), f"seed {seed}"
+        assert sum(a["counters"].get("tick", 0) for a in result.agents) == 0, f"seed {seed}"
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-paths", "best-leader"])
 def test_uneven_delivery_changes_neither_plans_nor_message_counts(algorithm: str) -> None:
     """Real processes receive a StageStart at different times, so an agent's first planning
     message of a stage can reach a neighbour that has not started it yet. Such a message is
