@@ -77,6 +77,8 @@ import dataclasses
 
 from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Message, Restart
 
+from planners import CandidateSet
+
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
 from .world import AgentWorld
 
@@ -236,8 +238,10 @@ class AgentProtocol:
         self._early_stage: int | None = None
         # Acks deferred because an answer should say it (see _defer_ack): (peer, stage, seq)
         # -> (due time, the Ack to send then, the kind of our answer that makes it needless).
-        self._deferred: dict[tuple[int, int, int], tuple[float, Send, str]] = {}
+        self._deferred: dict[tuple[int, int, int], tuple[float, Send, tuple[str, ...]]] = {}
         self._ack_delay_s: float | None = None
+        # This stage's candidate set, enumerated while a link is still undecided.
+        self._candidates: CandidateSet | None = None
 
     # -- events --------------------------------------------------------------------------
 
@@ -255,6 +259,7 @@ class AgentProtocol:
             out += self._commit_contingency("superseded by the next stage", now)
         deadline = now + budget_s
         self.stage, self.committed, self.attempt, self.round = stage, False, 0, None
+        self._candidates = None
         self._told_left = False
         self.final = bool(final)
         self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
@@ -286,6 +291,13 @@ class AgentProtocol:
             out += self._implied_ack(msg, now)
             out += self._dispatch(msg, now)
         out += self._maybe_start(now)
+        if self.round is None and not self.committed and self.algorithm == "optimal":
+            # Waiting for a link (in the chain rounds the left one is decided by the forward
+            # itself): enumerate our candidates now, not once the forward is here.
+            try:
+                self._candidates = self.world.candidates(stage, self.position)
+            except (ValueError, IndexError):
+                pass  # the round meets the same error and flies the contingency
         return out
 
     def receive(self, msg: Message, now: float) -> list[Output]:
@@ -605,7 +617,7 @@ class AgentProtocol:
     def _context(self, segment: Segment | None = None) -> RoundContext:
         seg = segment or Segment(first=True, last=True)
         return RoundContext(self.index, self.n_agents, self.stage, self.position, self.world, self.mission,
-                            seg, attempt=self.attempt, seq=self._seq)
+                            seg, attempt=self.attempt, seq=self._seq, candidates=self._candidates)
 
     def _send(self, send: Send, now: float) -> list[Output]:
         st = self.st
