@@ -178,6 +178,20 @@ class AgentRunner:
             now = self.transport.now()
             self._emit(self._guarded(self.protocol.tick, now), now)
 
+    def _publish_commit(self, o: Committed) -> None:
+        p = self.protocol
+        self._publish(
+            "commit",
+            Commit(
+                mission=p.mission, sender=p.index, recipient=COORDINATOR, stage=o.stage,
+                plan=np.asarray(o.plan, dtype=np.float64), contingency=o.contingency,
+                detail=o.detail[:256], left_link=o.left_link, right_link=o.right_link,
+                attempt=o.attempt, rejected=self.rejection_summary(),
+            ),
+        )
+        if self.on_commit is not None:
+            self.on_commit(o)
+
     def _arm(self) -> None:
         """Keep one timer, at the protocol's next wake time: a timer per request would wake
         the process for every acknowledged message's retransmission time too."""
@@ -201,39 +215,36 @@ class AgentRunner:
 
     @staticmethod
     def _urgency(o: object) -> int:
-        """Planning messages first (a neighbour waits on them), then the next stage's link
-        probes, then the commit, then acks."""
+        """Planning messages first (a neighbour waits on them); on a commit then our next
+        position for the netsim, the next stage's beacons (the netsim routes them only once
+        it knows that position), the commit itself; acks last."""
         if isinstance(o, Send):
             kind = o.message.KIND
-            return 3 if kind == "ack" else 1 if kind == "beacon" else 0
-        return 2
+            return 4 if kind == "ack" else 2 if kind == "beacon" else 0
+        return 1
 
     def _emit(self, outputs: list, now: float) -> None:
         assert self.transport is not None
         p = self.protocol
+        committed: Committed | None = None
         for o in sorted(outputs, key=self._urgency):
+            if committed is not None and self._urgency(o) > 2:
+                self._publish_commit(committed)
+                committed = None
             if isinstance(o, Send):
                 try:
                     self.transport.send_radio(o.recipient, encode(o.message, self.key))
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
             elif isinstance(o, Committed):
-                # Where we will be, for the netsim: our next-stage probes (just sent) and our
-                # neighbours' wait there for it (the next stage's start would tell it too, later).
+                # Where we will be, for the netsim: our next-stage beacons and our neighbours'
+                # wait there for it (the next stage's start would tell it too, later).
                 self._publish(
                     "telemetry",
                     Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
                 )
-                self._publish(
-                    "commit",
-                    Commit(
-                        mission=p.mission, sender=p.index, recipient=COORDINATOR, stage=o.stage,
-                        plan=np.asarray(o.plan, dtype=np.float64), contingency=o.contingency,
-                        detail=o.detail[:256], left_link=o.left_link, right_link=o.right_link,
-                        attempt=o.attempt, rejected=self.rejection_summary(),
-                    ),
-                )
-                if self.on_commit is not None:
-                    self.on_commit(o)
+                committed = o
+        if committed is not None:
+            self._publish_commit(committed)
         if not self.done:
             self._arm()
