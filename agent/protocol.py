@@ -42,8 +42,9 @@ a :class:`ChainBackward` the :class:`ChainForward` it answers, best leader's
 segment's end, and the left neighbour's next-stage beacon (it committed) our
 :class:`ChainBackward`. A fault-free link then carries 4 messages a stage in the chain
 protocols (two beacons, the forward and the backward; 8 if every message had its own Ack)
-and 11 in best leader (two beacons and the Ack of the answer, two sweeps, two sums and
-their Acks, the contingency update and its Ack; 14 with an Ack for each). Best leader acks
+and 10 or 11 in best leader (two beacons and the Ack of the answer, two sweeps, two sums and
+their Acks, and right of the chain's middle a contingency update and its Ack; left of it the
+leftward sums carry the contingency; 14 with an Ack for each). Best leader acks
 the answering beacon at once: the end that answered starts its leftward or rightward sweep
 only once it knows the link. An answer can be a round trip to the segment's end away,
 longer than the sender's retransmission interval in a long chain or a slow stage: if it
@@ -75,7 +76,7 @@ import numpy as np
 
 import dataclasses
 
-from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Message, Restart
+from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, LeaderSums, Message, Restart
 
 from planners import CandidateSet
 
@@ -88,6 +89,12 @@ __all__ = ["Committed", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", 
 MAX_BUFFERED = 256
 
 LINK_NONE, LINK_DOWN, LINK_UP = -1, 0, 1
+
+#: Messages to the left neighbour that carry our next contingency once we have committed
+#: (sparing a ContingencyUpdate; a leftward LeaderSums is the only LeaderSums sent left).
+_TELLS_LEFT = (ChainBackward, LeaderSums)
+#: Messages from the right neighbour that may carry what it flies next.
+_CARRIES_CONTINGENCY = (ContingencyUpdate, ChainBackward, LeaderSums)
 
 #: Message kinds that are acknowledged and retransmitted.
 RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart",
@@ -315,7 +322,7 @@ class AgentProtocol:
         if isinstance(msg, Beacon):
             return self._on_beacon(msg, now)
         started = self._implied_ack(msg, now)
-        late_info = isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.stage < self.stage
+        late_info = isinstance(msg, _CARRIES_CONTINGENCY) and msg.stage < self.stage
         if late_info and msg.contingency is not None:
             # What a neighbour flies next stays true after our stage moved on (it may be
             # all we will know of it if the link now goes down).
@@ -662,7 +669,7 @@ class AgentProtocol:
     def _dispatch(self, msg: Message, now: float) -> list[Output]:
         st = self.st
         assert st is not None
-        if isinstance(msg, (ContingencyUpdate, ChainBackward)) and msg.contingency is not None:
+        if isinstance(msg, _CARRIES_CONTINGENCY) and msg.contingency is not None:
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
             if isinstance(msg, ContingencyUpdate):
                 return []
@@ -757,10 +764,11 @@ class AgentProtocol:
         out: list[Output] = []
         for o in outputs:
             if isinstance(o, Send):
-                if isinstance(o.message, ChainBackward) and self.committed:
+                if self.committed and o.recipient == self.index - 1 and isinstance(o.message, _TELLS_LEFT):
                     # The left neighbour learns what we fly next (for a link that goes down).
                     o = Send(o.recipient, dataclasses.replace(o.message, contingency=self.contingency))
                     self._told_left = True
+                    self.counters[f"contingency_in_{o.message.KIND}"] += 1
                 out += self._send(o, now)
             elif isinstance(o, Decide):
                 out += self._commit(o.plan, False, o.detail)

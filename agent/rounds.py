@@ -313,6 +313,7 @@ class LeaderRound:
         self.right: np.ndarray | None = None
         self.left: np.ndarray | None = None
         self.decided = False
+        self._held: Outputs = []  # the leftward relay of the right-hand sums, until we decide
         seg = ctx.segment
         if seg.fixed is not None:
             fixed = np.asarray(seg.fixed, dtype=np.float64)
@@ -431,14 +432,28 @@ class LeaderRound:
         if isinstance(msg, LeaderSums) and self.right is None and msg.direction == -1 \
                 and msg.sender == c.index + 1 and not seg.last:
             self.right = self._checked(msg)
-            out: Outputs = [] if seg.first else [self._sums(-1, self.right)]
-            return out + self._maybe_decide()
+            relay: Outputs = [] if seg.first else [self._sums(-1, self.right)]
+            if not relay or not self._tells_left_in_sums():
+                return relay + self._maybe_decide()
+            decided = self._maybe_decide()
+            if not decided:  # the left sums are late: relay once we have decided
+                self._held = relay
+                return []
+            return decided + relay  # committed first, the relay carries our contingency
         if isinstance(msg, LeaderSums) and self.left is None and msg.direction == +1 \
                 and msg.sender == c.index - 1 and not seg.first:
             self.left = self._checked(msg)
             out = [] if seg.last else [self._sums(+1, self.left)]
-            return out + self._maybe_decide()
+            held, self._held = self._held, []
+            return out + self._maybe_decide() + held
         return []
+
+    def _tells_left_in_sums(self) -> bool:
+        """Whether we relay the right-hand sums only once we have decided, so that they carry
+        our next contingency to the left neighbour (no ContingencyUpdate needed): left of the
+        chain's middle, where the right-hand sums arrive after the left-hand ones anyway.
+        Fixed by position, not by arrival order, so the messages of a stage are too."""
+        return 2 * self.ctx.index < self.n - 1
 
     def _checked(self, msg: LeaderSums) -> np.ndarray:
         if msg.sums.shape != (self.n,):

@@ -2,7 +2,8 @@
 
 Every message is a frozen dataclass validated on construction and on decode. On the wire it is
 one msgpack array (``WIRE_VERSION = 5``; 2 replaced ``leader_decision`` by ``leader_sums``, 3 added
-``final`` to ``stage_start``, 4 added ``stage_positions``, 5 added ``answers`` to ``beacon``)::
+``final`` to ``stage_start``, 4 added ``stage_positions``, 5 added ``answers`` to ``beacon`` and
+``contingency`` to ``leader_sums``)::
 
     [version, kind, mission, sender, recipient, stage, seq, body, mac]
 
@@ -607,13 +608,16 @@ class LeaderSums(Message):
     ``direction`` -1: from the segment's last agent leftwards, the sums of the rightward
     sweep (each wave's leader and the vehicles to its right); +1: from the first agent
     rightwards, the leftward sweep's sums (the vehicles to a leader's left). ``sums`` has
-    one entry per agent of the team, ``-inf`` for a wave that died or did not run.
+    one entry per agent of the team, ``-inf`` for a wave that died or did not run. A leftward
+    relay sent after its sender committed carries the ``contingency`` it flies next (as a
+    :class:`ChainBackward` does), which spares a :class:`ContingencyUpdate`.
     """
 
     KIND: ClassVar[str] = "leader_sums"
     direction: int = spec(Int(lo=-1, hi=1, choices=(-1, 1)))
     sums: np.ndarray = spec(Array("f", shapes=((None,),), nonempty=True, allow_inf=True))
     attempt: int = spec(_ATTEMPT, 0)
+    contingency: np.ndarray | None = spec(_PATH, None)
 
 
 @register

@@ -75,12 +75,14 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 planning = sum(v for kind, v in kinds.items() if kind in PLANNING_KINDS)
                 assert planning == MESSAGES_PER_LINK[algorithm] * (n - 1), f"seed {seed} stage {k}"
                 # Link sensing: one beacon each way per link (the opening one and its
-                # answer). After committing, each agent
-                # tells its left neighbour its next contingency: inside ChainBackward for
-                # the chain rounds, in a ContingencyUpdate for best leader.
+                # answer). After committing, each agent tells its left neighbour its next
+                # contingency: inside ChainBackward for the chain rounds; for best leader
+                # inside the leftward LeaderSums if it committed before relaying them, else
+                # in a ContingencyUpdate (counted over the mission below).
                 updates = kinds.get("contingency_update", 0)
                 assert kinds["beacon"] == 2 * (n - 1)
-                assert updates == (n - 1 if algorithm == "best-leader" else 0)
+                # Best leader: agents left of the middle carry it in their sums.
+                assert updates == (sum(2 * v >= n - 1 for v in range(1, n)) if algorithm == "best-leader" else 0)
                 # Every reliable message is acknowledged exactly once, by an Ack or by the
                 # answer (see implied_acks).
                 implied = implied_acks(algorithm, n, final=k == stages - 1)
@@ -88,6 +90,11 @@ def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
                 assert sum(a["counters"].get("implied_ack", 0) for a in result.agents) >= implied
                 assert per_stage[str(k)]["delivered"] == per_stage[str(k)]["sent"]
                 assert per_stage[str(k)]["sent"] == 2 * (planning + kinds["beacon"] + updates) - implied
+            if algorithm == "best-leader":
+                told = sum(result.netsim["kinds"]["per_stage"][str(k)].get("contingency_update", 0)
+                           for k in range(stages))
+                told += sum(a["counters"].get("contingency_in_leader_sums", 0) for a in result.agents)
+                assert told == (n - 1) * stages, f"seed {seed}"
         # After the final stage nobody probes a stage that will not come.
         assert set(result.netsim["kinds"]["per_stage"]) == {str(k) for k in range(stages)}, f"seed {seed}"
     if algorithm == "optimal":
