@@ -42,9 +42,11 @@ a :class:`ChainBackward` the :class:`ChainForward` it answers, best leader's
 segment's end, and the left neighbour's next-stage beacon (it committed) our
 :class:`ChainBackward`. A fault-free link then carries 4 messages a stage in the chain
 protocols (two beacons, the forward and the backward; 8 if every message had its own Ack)
-and 10 or 11 in best leader (two beacons and the Ack of the answer, two sweeps, two sums and
-their Acks, and right of the chain's middle a contingency update and its Ack; left of it the
-leftward sums carry the contingency; 14 with an Ack for each). Best leader acks
+and 9 to 11 in best leader (N = 7: 58 a stage; 14 a link with an Ack for each): two beacons
+and the Ack of the answer, two sweeps, two sums and their Acks, and right of the chain's
+middle a contingency update and its Ack. Off the middle, the sums an agent relays only once
+it has decided (see :func:`~agent.rounds.relays_after_deciding`) acknowledge the sums it
+decided with, and leftwards carry its next contingency instead of an update. Best leader acks
 the answering beacon at once: the end that answered starts its leftward or rightward sweep
 only once it knows the link. An answer can be a round trip to the segment's end away,
 longer than the sender's retransmission interval in a long chain or a slow stage: if it
@@ -80,7 +82,7 @@ from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, Leade
 
 from planners import CandidateSet
 
-from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round
+from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round, relays_after_deciding
 from .world import AgentWorld
 
 __all__ = ["Committed", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", "LINK_DOWN", "LINK_UP"]
@@ -344,15 +346,17 @@ class AgentProtocol:
                 return self._count_acks(out)
             self.counters["held_future"] += 1
             self._future.append(msg)
-            if out and msg.KIND in self._ANSWER:
+            answers = self._answer_kinds(msg)
+            if out and answers:
                 # Our answer will acknowledge it once its stage starts here.
-                return self._defer_ack(msg, out[0], now, (self._ANSWER[msg.KIND],))
+                return self._defer_ack(msg, out[0], now, answers)
             return self._count_acks(out)
         result = started + self._dispatch(msg, now)
+        answers = self._answer_kinds(msg)
         if out and self._acked_by(msg, result):
             out = []  # the answer acknowledges it
-        elif out and msg.KIND in self._ANSWER:
-            return self._defer_ack(msg, out[0], now, (self._ANSWER[msg.KIND],)) + result
+        elif out and answers:
+            return self._defer_ack(msg, out[0], now, answers) + result
         return self._count_acks(out) + result
 
     def _count_acks(self, out: list[Output]) -> list[Output]:
@@ -360,12 +364,25 @@ class AgentProtocol:
         return out
 
     #: Kinds whose Ack waits for our answer (see :meth:`_defer_ack`), and that answer's kind:
-    #: the backward answers a forward, the sums a sweep. Not the sums themselves: our
-    #: next-stage beacon would say we committed, but the netsim holds it until its recipient
-    #: (the sender of the sums) has committed too, which in best leader can be long after.
+    #: the backward answers a forward, the sums a sweep (and see :meth:`_answer_kinds`).
+    #: Not a sums vector that nothing of ours follows: our next-stage beacon would say we
+    #: committed, but the netsim holds it until its recipient (the sender of the sums) has
+    #: committed too, which in best leader can be long after.
     _ANSWER = {"chain_forward": "chain_backward", "leader_sweep": "leader_sums"}
     #: The other way round: what a message of each answering kind acknowledges of ours.
     _ANSWERS_TO = {answer: kind for kind, answer in _ANSWER.items()}
+
+    def _answer_kinds(self, msg: Message) -> tuple[str, ...]:
+        """Kinds of our message to ``msg``'s sender (same stage) that will acknowledge it:
+        :attr:`_ANSWER`, and for best leader's sums from a neighbour the relay we send it once
+        we have decided with them (:func:`~agent.rounds.relays_after_deciding`)."""
+        answer = self._ANSWER.get(msg.KIND)
+        if answer is not None:
+            return (answer,)
+        if isinstance(msg, LeaderSums) and relays_after_deciding(self.index, self.n_agents, -msg.direction) \
+                and msg.sender == self.index - msg.direction:
+            return ("leader_sums",)
+        return ()
 
     #: What we send a right neighbour first in a stage, in each algorithm's round: it
     #: acknowledges that neighbour's answer to our beacon (see :meth:`_on_beacon`).
@@ -404,11 +421,12 @@ class AgentProtocol:
         """Whether the outputs of handling ``msg`` (a first copy, of this stage) already
         answer it, so no :class:`Ack` is needed: the answer of :attr:`_ANSWER`, or for a
         backward the next stage's beacon to its sender."""
-        answer = "beacon" if isinstance(msg, ChainBackward) else self._ANSWER.get(msg.KIND)
-        if answer is None:
-            return False
-        return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == answer
-                   and (answer != "beacon" or o.message.stage == msg.stage + 1) for o in result)
+        if isinstance(msg, ChainBackward):
+            return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == "beacon"
+                       and o.message.stage == msg.stage + 1 for o in result)
+        answers = self._answer_kinds(msg)
+        return bool(answers) and any(isinstance(o, Send) and o.recipient == msg.sender
+                                     and o.message.KIND in answers for o in result)
 
     def _implied_ack(self, msg: Message, now: float) -> list[Output]:
         """The acknowledgement a message carries for one of ours (see the module docstring).
@@ -428,7 +446,11 @@ class AgentProtocol:
         if st is None:
             return []
         attempt: int | None
-        if msg.KIND in self._ANSWERS_TO:  # answers ours of its stage and attempt
+        if isinstance(msg, LeaderSums) and relays_after_deciding(msg.sender, self.n_agents, msg.direction) \
+                and msg.sender == self.index - msg.direction:
+            # Relayed once its sender had decided, with our sums: it has them (and our sweep).
+            kinds, stage, attempt = ("leader_sweep", "leader_sums"), msg.stage, msg.attempt
+        elif msg.KIND in self._ANSWERS_TO:  # answers ours of its stage and attempt
             kinds, stage, attempt = (self._ANSWERS_TO[msg.KIND],), msg.stage, getattr(msg, "attempt", 0)
         elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
             kinds, stage, attempt = ("chain_backward",), msg.stage - 1, None

@@ -58,7 +58,7 @@ from planners.myopic import best_choice
 from .world import AgentWorld
 
 __all__ = ["Send", "Decide", "Fallback", "Segment", "RoundContext", "ChainRound", "BestPathsRound", "LeaderRound",
-           "make_round"]
+           "make_round", "relays_after_deciding"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -313,7 +313,7 @@ class LeaderRound:
         self.right: np.ndarray | None = None
         self.left: np.ndarray | None = None
         self.decided = False
-        self._held: Outputs = []  # the leftward relay of the right-hand sums, until we decide
+        self._held: Outputs = []  # a sums relay waiting for our decision (_relay_and_decide)
         seg = ctx.segment
         if seg.fixed is not None:
             fixed = np.asarray(seg.fixed, dtype=np.float64)
@@ -420,7 +420,7 @@ class LeaderRound:
                 return [self._sweep(+1, leaders, sums)]
             # Last of the segment: the right-hand sums are complete; relay them leftwards.
             self.right = self._vector(self.n, leaders, sums)
-            return [self._sums(-1, self.right), *self._maybe_decide()]
+            return self._relay_and_decide([self._sums(-1, self.right)], -1)
         if isinstance(msg, LeaderSweep) and msg.direction == -1 and msg.sender == c.index + 1 and not seg.last:
             leaders, sums = self._extend(msg, "right")
             own_l, own_s = self._own(True)
@@ -428,32 +428,30 @@ class LeaderRound:
             if not seg.first:
                 return [self._sweep(-1, leaders, sums)]
             self.left = self._vector(self.n, leaders, sums)
-            return [self._sums(+1, self.left), *self._maybe_decide()]
+            return self._relay_and_decide([self._sums(+1, self.left)], +1)
         if isinstance(msg, LeaderSums) and self.right is None and msg.direction == -1 \
                 and msg.sender == c.index + 1 and not seg.last:
             self.right = self._checked(msg)
-            relay: Outputs = [] if seg.first else [self._sums(-1, self.right)]
-            if not relay or not self._tells_left_in_sums():
-                return relay + self._maybe_decide()
-            decided = self._maybe_decide()
-            if not decided:  # the left sums are late: relay once we have decided
-                self._held = relay
-                return []
-            return decided + relay  # committed first, the relay carries our contingency
+            return self._relay_and_decide([] if seg.first else [self._sums(-1, self.right)], -1)
         if isinstance(msg, LeaderSums) and self.left is None and msg.direction == +1 \
                 and msg.sender == c.index - 1 and not seg.first:
             self.left = self._checked(msg)
-            out = [] if seg.last else [self._sums(+1, self.left)]
-            held, self._held = self._held, []
-            return out + self._maybe_decide() + held
+            return self._relay_and_decide([] if seg.last else [self._sums(+1, self.left)], +1)
         return []
 
-    def _tells_left_in_sums(self) -> bool:
-        """Whether we relay the right-hand sums only once we have decided, so that they carry
-        our next contingency to the left neighbour (no ContingencyUpdate needed): left of the
-        chain's middle, where the right-hand sums arrive after the left-hand ones anyway.
-        Fixed by position, not by arrival order, so the messages of a stage are too."""
-        return 2 * self.ctx.index < self.n - 1
+    def _relay_and_decide(self, relay: Outputs, direction: int) -> Outputs:
+        """Relay a completed sums vector on (``direction``) and decide if both are known. Where
+        :func:`relays_after_deciding` says so, the relay waits for the decision: then it
+        acknowledges the neighbour's sums it was decided with (no Ack needed), and leftwards
+        it carries our next contingency (no ContingencyUpdate needed)."""
+        decided = self._maybe_decide()
+        held, self._held = self._held, []
+        if relay and relays_after_deciding(self.ctx.index, self.n, direction):
+            if not decided and not self.decided:  # the other vector is late: relay once decided
+                self._held = held + relay
+                return []
+            return decided + relay + held
+        return relay + decided + held
 
     def _checked(self, msg: LeaderSums) -> np.ndarray:
         if msg.sums.shape != (self.n,):
@@ -478,6 +476,17 @@ class LeaderRound:
             return []  # cannot happen with consistent sums: the deadline flies the contingency
         p = c.world.to_paths(np.asarray(self.paths[m])[None])[0]
         return [Decide(p, f"{self.name}: leader {m}")]
+
+
+def relays_after_deciding(index: int, n_agents: int, direction: int) -> bool:
+    """Whether best leader's agent ``index`` relays the sums going ``direction`` (-1 left,
+    +1 right) only once it has decided. Left of the chain's middle the right-hand sums
+    (relayed leftwards) arrive after the left-hand ones, right of it the left-hand sums
+    (relayed rightwards) after the right-hand ones: waiting for the decision costs nothing
+    when nothing fails. Fixed by position, so both ends of a link know it."""
+    if direction < 0:
+        return 2 * index < n_agents - 1
+    return 2 * index > n_agents - 1
 
 
 def make_round(algorithm: str, ctx: RoundContext):

@@ -172,7 +172,10 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
     for k, s in enumerate(per):
         # Beacons both ways and the round, each acknowledged by an Ack or by the answer (see
         # implied_acks in tests/agent/test_protocols_memory.py).
-        implied = (n - 1) * (3 if algorithm == "best-leader" else 3 + (k < stages - 1))
+        if algorithm == "best-leader":
+            implied = (n - 1) * 3 + sum(2 * (v + 1) < n - 1 or 2 * v > n - 1 for v in range(n - 1))
+        else:
+            implied = (n - 1) * (3 + (k < stages - 1))
         floor = 2 * (2 * (n - 1) + planning) - implied
         assert s["dropped_range"] == 0 and s["dropped_fault"] == 0, (k, s)
         assert s["delivered"] == s["sent"], (k, s)
