@@ -291,10 +291,10 @@ class AgentProtocol:
             else:
                 link = st.links[peer] = _Link(peer)
                 if self._opens(peer):
-                    beacon = Beacon(**self._header(peer), contingency=self.contingency)
-                    link.beacon_seq = beacon.seq
+                    send = self._beacon(peer, stage)
+                    link.beacon_seq = send.message.seq
                     self.counters["opened_link"] += 1
-                    out += self._send(Send(peer, beacon), now)
+                    out += self._send(send, now)
         pending, self._future = [m for m in self._future if m.stage == stage], [m for m in self._future if m.stage > stage]
         for msg in pending:
             out += self._implied_ack(msg, now)
@@ -434,13 +434,9 @@ class AgentProtocol:
         if msg.KIND in self._FIRST_RIGHTWARDS and msg.sender == self.index - 1:
             # The left neighbour plans with us: it has our answer to its beacon.
             link, early = self._find_link(msg.sender, msg.stage)
-            if link is not None and link.beacon_seq is not None and not link.acked:
-                link.acked = True
-                self.counters["implied_ack"] += 1
-                if not early and self.st is not None:
-                    self.st.outbox.pop(link.beacon_seq, None)
-                    self._resolve(link)
-                    return self._maybe_start(now)
+            if link is not None and link.beacon_seq is not None and self._beacon_acked(link, early) and not early:
+                self._resolve(link)
+                return self._maybe_start(now)
             return []
         st = self.st
         if st is None:
@@ -524,9 +520,7 @@ class AgentProtocol:
         out: list[Output] = []
         if link.beacon_seq is None:
             # It opens the handshake: our beacon answers it, and so acknowledges it.
-            header = self._header(msg.sender)
-            header["stage"] = msg.stage
-            send = Send(msg.sender, Beacon(**header, contingency=self.contingency, answers=msg.seq))
+            send = self._beacon(msg.sender, msg.stage, answers=msg.seq)
             link.beacon_seq = send.message.seq
             if early:
                 self._early[msg.sender] = (link, send)  # retransmitted once the stage begins
@@ -535,11 +529,8 @@ class AgentProtocol:
             else:
                 out += self._send(send, now)
         else:
-            if msg.answers == link.beacon_seq and not link.acked:
-                link.acked = True  # the answer to ours
-                self.counters["implied_ack"] += 1
-                if not early and self.st is not None:
-                    self.st.outbox.pop(link.beacon_seq, None)
+            if msg.answers == link.beacon_seq:
+                self._beacon_acked(link, early)  # the answer to ours
             ack = Send(msg.sender, self._ack(msg))
             if msg.sender == self.index + 1 and self.algorithm != "best-leader":
                 # The chain rounds' forward to it follows (it has nothing to do before).
@@ -550,6 +541,23 @@ class AgentProtocol:
             self._resolve(link)
             out += self._maybe_start(now)
         return out
+
+    def _beacon(self, peer: int, stage: int, answers: int = -1) -> Send:
+        """Our beacon of ``stage`` to ``peer`` (answering its beacon ``answers``, or opening)."""
+        header = self._header(peer)
+        header["stage"] = stage
+        return Send(peer, Beacon(**header, contingency=self.contingency, answers=answers))
+
+    def _beacon_acked(self, link: _Link, early: bool) -> bool:
+        """An answer or a planning message says our beacon on ``link`` arrived; False if we
+        knew already."""
+        if link.acked:
+            return False
+        link.acked = True
+        self.counters["implied_ack"] += 1
+        if not early and self.st is not None:
+            self.st.outbox.pop(link.beacon_seq, None)  # type: ignore[arg-type]
+        return True
 
     def _ack(self, msg: Message) -> Ack:
         return Ack(mission=self.mission, sender=self.index, recipient=msg.sender, stage=msg.stage,
@@ -602,17 +610,14 @@ class AgentProtocol:
         undecided, and the deadline while the stage is uncommitted. Derived from the state
         after every event, so a timer whose cause is gone (an acknowledged message, a decided
         link) never fires: the runner keeps a single timer armed at this time."""
-        at = min((due for due, _, _ in self._deferred.values()), default=None)
+        times = [due for due, _, _ in self._deferred.values()]
         st = self.st
-        if st is None:
-            return at
-        times = [p.next_at for p in st.outbox.values() if p.next_at < st.deadline]
-        if not self.committed:
-            times.append(st.deadline)
-            if any(link.status is None for link in st.links.values()):
-                times.append(st.probe_at)
-        if at is not None:
-            times.append(at)
+        if st is not None:
+            times += [p.next_at for p in st.outbox.values() if p.next_at < st.deadline]
+            if not self.committed:
+                times.append(st.deadline)
+                if any(link.status is None for link in st.links.values()):
+                    times.append(st.probe_at)
         return min(times, default=None)
 
     def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> bool:
@@ -841,10 +846,8 @@ class AgentProtocol:
         self._early, self._early_stage = {}, self.stage + 1
         for peer, alive in self._alive.items():
             if alive and self._opens(peer):
-                header = self._header(peer)
-                header["stage"] = self.stage + 1
-                send = Send(peer, Beacon(**header, contingency=self.contingency))
-                self._early[peer] = (_Link(peer, beacon_seq=header["seq"]), send)
+                send = self._beacon(peer, self.stage + 1)
+                self._early[peer] = (_Link(peer, beacon_seq=send.message.seq), send)
                 self.counters["sent_beacon"] += 1
                 self.counters["opened_link"] += 1
                 out.append(send)

@@ -41,7 +41,7 @@ from typing import Any, Callable, Protocol, runtime_checkable
 from .errors import FaultError, MessageError, NetsimError, TransportError
 from .faults import fault_from_dict
 from .linkmodel import LinkModel
-from .messages import (BROADCAST, COORDINATOR, FaultCommand, Header, StagePositions, Telemetry, decode,
+from .messages import (BROADCAST, COORDINATOR, FaultCommand, Header, Message, StagePositions, Telemetry, decode,
                        peek_header, verify)
 
 __all__ = [
@@ -295,13 +295,19 @@ class NetsimCore:
         out, self._released = self._released, []
         return out
 
+    def _decoded(self, payload: bytes) -> Message | None:
+        """``payload`` decoded and verified, or None (counted) if it is not."""
+        try:
+            return decode(payload, self.key)
+        except MessageError as exc:
+            self._reject(exc.reason)
+            return None
+
     def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Telemetry | None:
         """Record the position in a telemetry message from ``telemetry/<tx_agent>`` (at
         time ``t``); held messages it makes routable go to :meth:`take_released`."""
-        try:
-            msg = decode(payload, self.key)
-        except MessageError as exc:
-            self._reject(exc.reason)
+        msg = self._decoded(payload)
+        if msg is None:
             return None
         if not isinstance(msg, Telemetry) or msg.mission != self.mission \
                 or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
@@ -323,10 +329,8 @@ class NetsimCore:
         """A stage starts (the coordinator's :class:`StagePositions` on ``netsim/stage``, at
         time ``t``): record every UAV's position for it, start the mission clock, and release
         the held messages of the stage (see :meth:`take_released`)."""
-        try:
-            msg = decode(payload, self.key)
-        except MessageError as exc:
-            self._reject(exc.reason)
+        msg = self._decoded(payload)
+        if msg is None:
             return None
         n = self.link.n_agents
         if not isinstance(msg, StagePositions) or msg.mission != self.mission or msg.sender != COORDINATOR \
