@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         transport = ZenohTransport(
             args.mission, Node.agent(args.index), args.connect, runner.handle,
-            peer_handler=on_peer, config_file=args.zenoh_config,
+            peer_handler=on_peer, config_file=args.zenoh_config, inline=True,
         )
     except NetsimError as exc:
         print(f"coopsearch agent {args.index}: error: {exc}", file=sys.stderr)

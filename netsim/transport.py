@@ -8,8 +8,9 @@ processes). The contract that lets sans-I/O state machines run unchanged on both
 * **Inbound is push-style and serial.** The ``handler(channel, payload)`` given at construction
   is called for every inbound message, and ``peer_handler(role, id, alive)`` for liveliness
   changes, *one call at a time, never concurrently*, on the thread that drives the transport
-  (``MemoryNetwork.run_*`` or ``ZenohTransport.poll/run``). Timer callbacks are called the same
-  way. So runner state needs no locks.
+  (``MemoryNetwork.run_*`` or ``ZenohTransport.poll/run``; an agent's ``ZenohTransport`` runs
+  the message handler on Zenoh's callback thread instead, under the lock that serialises the
+  rest). Timer callbacks are called the same way. So runner state needs no locks.
 * **Time and timers come from the transport**: ``now()`` (seconds, virtual or monotonic) and
   ``call_later(delay, fn)`` returning a handle with ``cancel()``.
 * **Outbound never blocks on the protocol**: ``send_radio(dst, payload)`` goes to the netsim,

@@ -1,9 +1,14 @@
 """The Zenoh implementation of the transport seam, and Zenoh configuration helpers.
 
 A :class:`ZenohTransport` is a client session to the mission router (hosted by the netsim relay).
-Zenoh invokes callbacks on its own threads; they only push to a ``queue.SimpleQueue``. The
-handlers, the peer handler and the timers all run on the thread that calls :meth:`poll` /
-:meth:`run`, one at a time (the seam's contract).
+Zenoh-python runs each subscriber's callbacks on a Python thread of its own, fed by Zenoh's
+receiving thread. By default they only push to a ``queue.SimpleQueue``, and the handlers, the
+peer handler and the timers all run on the thread that calls :meth:`poll` / :meth:`run`, one
+at a time (the seam's contract). With ``inline=True`` the message handler runs right on that
+callback thread instead, under the lock that also serialises the timers and the peer handler:
+still one call at a time, but without a second thread hand-over (a wake-up and a GIL
+transfer, 40–100 µs on these machines) for every message. That is for a node whose handlers
+are short and whose polling thread has nothing else to do: an agent.
 
 Every publisher uses ``CongestionControl.BLOCK`` (protocol traffic must not be dropped by a
 burst) and the default reliable channel. Declaration order gives a readiness guarantee: the
@@ -20,6 +25,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import json
+import math
 import os
 import queue
 import socket
@@ -167,12 +173,16 @@ class ZenohTransport:
         Seconds to keep retrying while the router is not up.
     config_file, extra_config
         Passed to :func:`client_config` (authentication, TLS).
+    inline : bool
+        Run the message handler on Zenoh's callback thread (see the module docstring); the
+        polling thread then runs only the timers and the peer handler, and :meth:`run`
+        re-evaluates ``until`` after every message.
     """
 
     def __init__(self, mission: str, node: Node, connect: str | Iterable[str], handler: Handler,
                  *, peer_handler: PeerHandler | None = None, connect_timeout: float = 10.0,
                  config_file: str | None = None,
-                 extra_config: Mapping[str, Any] | None = None) -> None:
+                 extra_config: Mapping[str, Any] | None = None, inline: bool = False) -> None:
         self.mission = keys.validate_mission(mission)
         self.node = node
         self._handler = handler
@@ -183,6 +193,14 @@ class ZenohTransport:
         self._tlock = threading.Lock()
         self._stop = False
         self.closed = False
+        self.inline = bool(inline)
+        # One handler, timer or peer call at a time, whichever thread makes it.
+        self._serial = threading.Lock()
+        # When the polling thread will next look at the timers by itself (inf: it is not
+        # waiting, so it will); a new timer due earlier must wake it.
+        self._looks_at = math.inf
+        self._until: Callable[[], bool] | None = None
+        self._failure: BaseException | None = None
         self._session = open_session(client_config(connect, config_file=config_file,
                                                    extra=extra_config), connect_timeout)
         try:
@@ -214,7 +232,8 @@ class ZenohTransport:
             subs = {"commit": keys.control_commit_all(m), "hello": keys.control_hello_all(m)}
         assert set(subs) == set(RECEIVES[node.role])
         q = self._q
-        self._subs = [s.declare_subscriber(key, self._make_cb(ch, q)) for ch, key in subs.items()]
+        self._subs = [s.declare_subscriber(key, self._inline_cb(ch) if self.inline else self._make_cb(ch, q))
+                      for ch, key in subs.items()]
         if self._peer_handler is not None:
             self._live_sub = s.liveliness().declare_subscriber(
                 keys.alive_all(m), self._on_alive, history=True)
@@ -225,6 +244,21 @@ class ZenohTransport:
     def _make_cb(channel: str, q: queue.SimpleQueue) -> Callable[[zenoh.Sample], None]:
         def cb(sample: zenoh.Sample) -> None:
             q.put(("msg", channel, sample.payload.to_bytes()))
+        return cb
+
+    def _inline_cb(self, channel: str) -> Callable[[zenoh.Sample], None]:
+        def cb(sample: zenoh.Sample) -> None:
+            payload = sample.payload.to_bytes()
+            with self._serial:
+                if self.closed or self._failure is not None:
+                    return
+                try:
+                    self._handler(channel, payload)
+                    done = self._until is not None and self._until()
+                except BaseException as exc:  # re-raised by poll, on the polling thread
+                    self._failure, done = exc, True
+            if done:
+                self._q.put(("wake",))
         return cb
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -264,10 +298,13 @@ class ZenohTransport:
     def call_later(self, delay: float, fn: Callable[[], None]) -> ZenohTimer:
         """Run ``fn()`` on the polling thread after ``delay`` seconds (thread-safe)."""
         t = ZenohTimer(fn)
+        due = time.monotonic() + check_delay(delay)
         with self._tlock:
-            heapq.heappush(self._timers, (time.monotonic() + check_delay(delay),
-                                          next(self._tseq), t))
-        self._q.put(("wake",))
+            heapq.heappush(self._timers, (due, next(self._tseq), t))
+        # From an inline handler, waking the polling thread for a timer it will reach anyway
+        # would cost the hand-over inline mode saves (the runner re-arms on most messages).
+        if due < self._looks_at:
+            self._q.put(("wake",))
         return t
 
     # --- driving --------------------------------------------------------------------------
@@ -285,25 +322,36 @@ class ZenohTransport:
                 if due > time.monotonic():
                     return n, due
                 heapq.heappop(self._timers)
-            if not t.cancelled and not self.closed:
-                t.fn()
-                n += 1
+            with self._serial:
+                if not t.cancelled and not self.closed:
+                    t.fn()
+                    n += 1
 
     def _dispatch(self, item: tuple[Any, ...]) -> int:
-        if item[0] == "msg":
-            self._handler(item[1], item[2])
-            return 1
-        if item[0] == "peer" and self._peer_handler is not None:
-            self._peer_handler(item[1], item[2], item[3])
-            return 1
-        return 0  # "wake"
+        with self._serial:
+            if item[0] == "msg":
+                self._handler(item[1], item[2])
+                return 1
+            if item[0] == "peer" and self._peer_handler is not None:
+                self._peer_handler(item[1], item[2], item[3])
+                return 1
+            return 0  # "wake"
+
+    def _raise_failure(self) -> None:
+        if self._failure is not None:
+            exc, self._failure = self._failure, None
+            raise exc
 
     def poll(self, timeout: float = 0.0) -> int:
         """Run due timers and every queued inbound event, waiting up to ``timeout`` seconds
-        for the first one; returns the number of handler and timer calls made."""
+        for the first one; returns the number of handler and timer calls made (inline
+        handler calls are not among them: they run as messages arrive, and an exception one
+        raised is raised here)."""
         deadline = time.monotonic() + timeout
         n = 0
         while not self.closed:
+            self._looks_at = math.inf
+            self._raise_failure()
             ran, nxt = self._run_due_timers()
             n += ran
             while not self.closed:  # drain what is already queued, without waiting
@@ -312,13 +360,16 @@ class ZenohTransport:
                 except queue.Empty:
                     break
             now = time.monotonic()
-            if n or self._stop or now >= deadline:
+            if n or self._stop or now >= deadline or (self._until is not None and self._until()):
                 break
-            wait = deadline - now if nxt is None else min(deadline, nxt) - now
+            wake = deadline if nxt is None else min(deadline, nxt)
+            self._looks_at = wake
             try:
-                n += self._dispatch(self._q.get(timeout=max(0.0, wait)))
+                n += self._dispatch(self._q.get(timeout=max(0.0, wake - now)))
             except queue.Empty:
                 pass
+        self._looks_at = math.inf
+        self._raise_failure()
         return n
 
     def run(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
@@ -330,6 +381,7 @@ class ZenohTransport:
             True if ``until()`` became true or stop was requested, False on timeout or close.
         """
         deadline = None if timeout is None else time.monotonic() + timeout
+        self._until = until
         try:
             while not self.closed:
                 if self._stop or (until is not None and until()):
@@ -340,6 +392,7 @@ class ZenohTransport:
                 self.poll(left)
             return False
         finally:
+            self._until = None
             self._stop = False
 
     def stop(self) -> None:

@@ -10,6 +10,7 @@ import statistics
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -183,6 +184,57 @@ def test_stage_control_and_commit_channels(relay):
     finally:
         for c in agents + [coord]:
             c.t.close()
+
+
+def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
+    """inline=True: a message is handled as it arrives, on a thread of Zenoh's, with nobody
+    polling; a timer due meanwhile waits for the handler; a handler's exception reaches
+    the polling thread; run(until=...) returns once a handler made ``until`` true."""
+    entered, release = threading.Event(), threading.Event()
+    calls: list[tuple[str, int]] = []
+    overlaps: list[str] = []
+    busy = [False]
+
+    def handler(channel: str, payload: bytes) -> None:
+        seq = m.decode(payload).seq
+        if seq == 9:
+            raise ValueError("a bug in a handler")
+        overlaps.extend(["handler"] if busy[0] else [])
+        busy[0] = True
+        calls.append(("msg", threading.get_ident()))
+        entered.set()
+        release.wait(5.0)
+        time.sleep(0.05)  # still inside when the timer below is due
+        busy[0] = False
+
+    def timer() -> None:
+        overlaps.extend(["timer"] if busy[0] else [])
+        calls.append(("timer", threading.get_ident()))
+
+    sender = Client(relay.endpoint, Node.agent(0))
+    inline = ZenohTransport(MISSION, Node.agent(1), relay.endpoint, handler, inline=True)
+    try:
+        for i, t in enumerate((sender.t, inline)):
+            t.publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=i, position=[float(i), 0.0])))
+        deadline = time.monotonic() + 5
+        while None in list(sender.t.query_stats()["positions"].values())[:2]:
+            assert time.monotonic() < deadline, "telemetry did not reach the netsim"
+            time.sleep(0.01)
+        sender.t.send_radio(1, ack(0, 1, seq=1))
+        assert entered.wait(5.0), "an inline handler runs without anybody polling"
+        inline.call_later(0.0, timer)  # due now, while the handler runs
+        release.set()
+        assert inline.run(until=lambda: len(calls) == 2, timeout=5.0)
+        assert [c[0] for c in calls] == ["msg", "timer"] and overlaps == []
+        assert calls[0][1] != threading.get_ident() == calls[1][1]
+        sender.t.send_radio(1, ack(0, 1, seq=2))
+        assert inline.run(until=lambda: len(calls) == 3, timeout=5.0)
+        sender.t.send_radio(1, ack(0, 1, seq=9))
+        with pytest.raises(ValueError, match="a bug"):
+            inline.run(timeout=5.0)
+    finally:
+        inline.close()
+        sender.t.close()
 
 
 def test_relay_delay_fault_latency_and_live_fault(tmp_path, record_property):
