@@ -309,6 +309,23 @@ class AgentProtocol:
                 pass  # the round meets the same error and flies the contingency
         return out
 
+    def prepare_next(self) -> None:
+        """Compute ahead what the next stage's round starts from, once this stage is
+        committed: the runner calls it after the commit's messages are out, so the work
+        overlaps the rest of the team's stage and the coordinator's round trip, instead of
+        seven agents doing it at once when the next stage starts. Only what the round will
+        use: optimal's candidate sets, best leader's myopic paths, and in best paths the
+        chain's first agent's (the others start from their neighbour's paths)."""
+        prepare = getattr(self.world, "prepare", None)
+        if prepare is None or not self.committed or self.final or not self.synced:
+            return
+        if self.algorithm == "best-paths" and self.index != 0:
+            return
+        try:
+            prepare(self.stage + 1, self.position, self.algorithm)
+        except (ValueError, IndexError):
+            pass  # the next stage meets the same error itself and flies the contingency
+
     def receive(self, msg: Message, now: float) -> list[Output]:
         """Handle one decoded radio message."""
         if msg.recipient != self.index or msg.sender not in self._alive:

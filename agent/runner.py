@@ -246,5 +246,7 @@ class AgentRunner:
                 committed = o
         if committed is not None:
             self._publish_commit(committed)
+        if any(isinstance(o, Committed) for o in outputs):
+            self.protocol.prepare_next()  # after the commit's messages: off the critical path
         if not self.done:
             self._arm()

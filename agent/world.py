@@ -13,7 +13,7 @@ samples in messages are paths (the sender's start travels as ``origin``); a
 
 from __future__ import annotations
 
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -98,6 +98,9 @@ class LatticeWorld:
     def __init__(self, spec: LatticeSpec, sensor: LatticeSensor) -> None:
         self.spec = spec
         self.sensor = sensor
+        # (what, stage, x) -> candidates or myopic paths: pure functions of the stage and the
+        # position (the field is static), computed ahead by prepare() and kept for one stage.
+        self._memo: dict[tuple[str, int, int], Any] = {}
         self.lookahead = spec.lookahead
         self.path_shape = (spec.lookahead,)
 
@@ -131,7 +134,21 @@ class LatticeWorld:
 
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         x = self._x(position)
-        return lattice_candidates(self.spec, self.sensor.window(stage, x), x)
+        key = ("candidates", stage, x)
+        found = self._memo.get(key)
+        if found is None:
+            found = self._memo[key] = lattice_candidates(self.spec, self.sensor.window(stage, x), x)
+        return found
+
+    def prepare(self, stage: int, position: np.ndarray, algorithm: str) -> None:
+        """Compute now what a round of ``algorithm`` at ``stage`` from ``position`` starts
+        from (optimal: the candidate set; the others: the best myopic paths), so that the
+        stage's start does not have to; forget what earlier stages needed."""
+        self._memo = {k: v for k, v in self._memo.items() if k[1] >= stage}
+        if algorithm == "optimal":
+            self.candidates(stage, position)
+        else:
+            self.myopic(stage, position)
 
     def fixed(self, stage: int, position: np.ndarray, path: np.ndarray) -> CandidateSet:
         x = self._x(position)
@@ -185,7 +202,13 @@ class LatticeWorld:
 
     def myopic(self, stage: int, position: np.ndarray, extra: list | None = None) -> BestPaths:
         x = self._x(position)
-        return best_myopic_paths(self.spec, self.sensor.window(stage, x), x, extra=self._extra(extra))
+        if extra:  # constrained by a neighbour's fixed path: not known ahead
+            return best_myopic_paths(self.spec, self.sensor.window(stage, x), x, extra=self._extra(extra))
+        key = ("myopic", stage, x)
+        found = self._memo.get(key)
+        if found is None:
+            found = self._memo[key] = best_myopic_paths(self.spec, self.sensor.window(stage, x), x)
+        return found
 
     def constrained(
         self, stage: int, position: np.ndarray, neighbour_start: np.ndarray, neighbour_paths: np.ndarray,
