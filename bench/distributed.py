@@ -1,7 +1,8 @@
 """Distributed-mission benchmark (issue 4): one OS process per UAV over Zenoh.
 
-Three sections, every mission spawned exactly as ``coopsearch mission`` spawns it (netsim
-relay hosting the router, N agent processes, the coordinator in this process):
+Four sections. The missions of ``latency`` and ``scaling`` are spawned exactly as
+``coopsearch mission`` spawns them (netsim relay hosting the router, N agent processes, the
+coordinator in this process); ``hop`` spawns a relay and an echo; ``handlers`` runs in-process:
 
 ``latency``
     N = 7, L = 5, |U| = 5, band (1, 5) on a seeded random field 40 wide (the paper's
@@ -31,6 +32,11 @@ relay hosting the router, N agent processes, the coordinator in this process):
     echo and this process (whole processes, Zenoh's threads included). With the messages a
     stage sends, that gives the CPU a stage spends on messaging alone on this machine's
     cores: the floor under the latency ratio printed after the table.
+``handlers``
+    The same N = 7 scenario in-process on the memory network: the CPU one agent spends on each
+    message kind, with caches warm (as the centralised planner runs) and flushed before every
+    call (as an agent process meets its messages: see :mod:`bench.handler_cost`), and the
+    stage's critical path those and the measured hop imply, next to the measured latency.
 
 The machine is usually shared: the 1-minute load average is recorded before and after
 every section, and all timings are medians over stages, not best-of runs.
@@ -75,6 +81,9 @@ SAMPLE_S = 0.2
 SCALING_DEADLINE_S = 30.0
 PINGS = 300
 PINGS_QUICK = 60
+#: Stages of each pass of the handler-cost probe (in-process, memory network).
+HANDLER_STAGES = 12
+HANDLER_STAGES_QUICK = 4
 
 #: Planning kinds per protocol and how many each link carries in a fault-free stage.
 PLANNING = {
@@ -303,6 +312,16 @@ def latency_section(quick: bool, workdir: Path) -> dict[str, Any]:
             "runs": runs, "loadavg_1min": load}
 
 
+def handlers_section(quick: bool, workdir: Path) -> dict[str, Any]:
+    """Per protocol, the CPU one agent spends on each message kind, caches warm and cold
+    (:mod:`bench.handler_cost`), on the latency section's scenario."""
+    from bench.handler_cost import handler_costs
+
+    path = workdir / "latency_n7.toml"
+    stages = HANDLER_STAGES_QUICK if quick else HANDLER_STAGES
+    return {alg: handler_costs(path, alg, stages) for alg in ALGS}
+
+
 def scaling_section(quick: bool, workdir: Path) -> dict[str, Any]:
     """N = 8, 16, 32 agent processes: completes, matches, startup, memory, messages."""
     stages = SCALING_STAGES_QUICK if quick else SCALING_STAGES
@@ -460,8 +479,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         work = Path(tmp)
         hop = hop_section(quick)
         latency = latency_section(quick, work)
+        handlers = handlers_section(quick, work)
         scaling = scaling_section(quick, work)
-    return {"goals": GOALS, "cpus": os.cpu_count(), "hop": hop, "latency": latency, "scaling": scaling}
+    return {"goals": GOALS, "cpus": os.cpu_count(), "hop": hop, "latency": latency, "handlers": handlers,
+            "scaling": scaling}
 
 
 def _ms(s: float | None) -> str:
@@ -555,7 +576,52 @@ def render(result: dict[str, Any]) -> str:
                        f"(relay + one agent's receive and send, small messages) / {result['cpus']} CPUs = "
                        f"{floor * 1e3:.1f} ms a stage of messaging alone, before any planning "
                        f"(= {floor / statistics.median(r['centralised_s'][1:]):.1f}x the centralised planning time)")
+    out.extend(_render_handlers(result))
     return "\n".join(out)
+
+
+def _render_handlers(result: dict[str, Any]) -> list[str]:
+    """Where a stage goes: handler CPU warm and cold, and the critical path they imply."""
+    from bench.handler_cost import CRITICAL_KINDS, EVICT_MB, chain_critical_path_s
+
+    handlers, lat, hop = result.get("handlers"), result["latency"], result["hop"]
+    if not handlers:
+        return []
+    n = lat["n_vehicles"]
+    out = ["", f"Handler CPU per message kind, one agent, in-process on the memory network (median us; "
+               f"cold = caches flushed with {EVICT_MB} MiB before every call, as an agent process meets "
+               f"its messages)"]
+    rows = []
+    for alg, c in handlers.items():
+        for kind in sorted(c["warm"]):
+            w, k = c["warm"][kind], c["cold"].get(kind)
+            if w["calls"] < 2 * c["stages"]:
+                continue  # rare kinds (shutdown, stray acks)
+            rows.append([alg, kind, f"{w['median_s'] * 1e6:.0f}", f"{k['median_s'] * 1e6:.0f}" if k else "-",
+                         f"{k['median_s'] / w['median_s']:.1f}x" if k and w["median_s"] else "-"])
+    out.append(table(["protocol", "kind", "warm us", "cold us", "cold/warm"], rows))
+    ack = (hop.get("ack") or {}).get("one_way_s")
+    one_way = ack["median"] if ack else None
+    out.append(f"Critical path of a stage, estimated: the first agent's stage start and N-1 handlers of each "
+               f"of {', '.join(f'{a}: {r}/{l}' for a, (r, l) in CRITICAL_KINDS.items())}, plus the 2(N-1) "
+               f"radio hops of the two passes at the one-way hop measured above ({_ms(one_way)} ms; StageStart "
+               f"in and the last commit out are left out, so this is an underestimate)")
+    rows = []
+    for r in lat["runs"]:
+        alg, c = r["algorithm"], handlers.get(r["algorithm"])
+        if c is None:
+            continue
+        warm, cold = (chain_critical_path_s(c, alg, n, w) for w in ("warm", "cold"))
+        hops = 2 * (n - 1) * one_way if one_way is not None else None
+        central = r["summary"]["centralised_all"]["median"]
+        est = cold + hops if cold is not None and hops is not None else None
+        rows.append([alg, _ms(warm), _ms(cold), _ms(hops), _ms(est), _ms(r["summary"]["all"]["median"]),
+                     _ms(central), _ms(GOALS["latency_ratio"] * central),
+                     f"{(warm + hops) / central:.1f}x" if warm is not None and hops is not None else "-"])
+    out.append(table(["protocol", "handlers warm ms", "handlers cold ms", "hops ms", "cold + hops ms",
+                      "measured median ms", "centralised ms", f"{GOALS['latency_ratio']:g}x goal ms",
+                      "(warm + hops) / centralised"], rows))
+    return out
 
 
 if __name__ == "__main__":
