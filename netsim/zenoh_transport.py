@@ -176,7 +176,8 @@ class ZenohTransport:
     inline : bool
         Run the message handler on Zenoh's callback thread (see the module docstring); the
         polling thread then runs only the timers and the peer handler, and :meth:`run`
-        re-evaluates ``until`` after every message.
+        re-evaluates ``until`` after every message. It starts with the first :meth:`poll`
+        (or :meth:`run`), which first handles, in order, what arrived before it.
     """
 
     def __init__(self, mission: str, node: Node, connect: str | Iterable[str], handler: Handler,
@@ -194,6 +195,9 @@ class ZenohTransport:
         self._stop = False
         self.closed = False
         self.inline = bool(inline)
+        # Inline dispatch starts with the first poll: the handler's owner is bound by then
+        # (the subscribers exist, and may hear something, before this constructor returns).
+        self._live = False
         # One handler, timer or peer call at a time, whichever thread makes it.
         self._serial = threading.Lock()
         # When the polling thread will next look at the timers by itself (inf: it is not
@@ -251,6 +255,9 @@ class ZenohTransport:
             payload = sample.payload.to_bytes()
             with self._serial:
                 if self.closed or self._failure is not None:
+                    return
+                if not self._live:  # before the first poll: queued, handled then in order
+                    self._q.put(("msg", channel, payload))
                     return
                 try:
                     self._handler(channel, payload)
@@ -337,6 +344,26 @@ class ZenohTransport:
                 return 1
             return 0  # "wake"
 
+    def _go_live(self) -> int:
+        """Handle, in order, what arrived before the first poll, then let later messages be
+        handled as they arrive (atomically: no inline call can overtake a queued message)."""
+        n, other = 0, []
+        with self._serial:
+            while True:
+                try:
+                    item = self._q.get_nowait()
+                except queue.Empty:
+                    break
+                if item[0] == "msg":
+                    self._handler(item[1], item[2])
+                    n += 1
+                else:
+                    other.append(item)
+            self._live = True
+        for item in other:  # liveliness changes and wake-ups: for the polling loop
+            self._q.put(item)
+        return n
+
     def _raise_failure(self) -> None:
         if self._failure is not None:
             exc, self._failure = self._failure, None
@@ -349,6 +376,8 @@ class ZenohTransport:
         raised is raised here)."""
         deadline = time.monotonic() + timeout
         n = 0
+        if self.inline and not self._live:
+            n += self._go_live()
         while not self.closed:
             self._looks_at = math.inf
             self._raise_failure()

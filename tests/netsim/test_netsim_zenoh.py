@@ -187,11 +187,12 @@ def test_stage_control_and_commit_channels(relay):
 
 
 def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
-    """inline=True: a message is handled as it arrives, on a thread of Zenoh's, with nobody
-    polling; a timer due meanwhile waits for the handler; a handler's exception reaches
-    the polling thread; run(until=...) returns once a handler made ``until`` true."""
+    """inline=True: what arrives before the first poll waits for it and is then handled in
+    order; afterwards a message is handled as it arrives, on a thread of Zenoh's, with nobody
+    polling; a timer due meanwhile waits for the handler; a handler's exception reaches the
+    polling thread; run(until=...) returns once a handler made ``until`` true."""
     entered, release = threading.Event(), threading.Event()
-    calls: list[tuple[str, int]] = []
+    calls: list[tuple[str, int, int]] = []
     overlaps: list[str] = []
     busy = [False]
 
@@ -201,15 +202,16 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
             raise ValueError("a bug in a handler")
         overlaps.extend(["handler"] if busy[0] else [])
         busy[0] = True
-        calls.append(("msg", threading.get_ident()))
-        entered.set()
-        release.wait(5.0)
-        time.sleep(0.05)  # still inside when the timer below is due
+        calls.append(("msg", seq, threading.get_ident()))
+        if seq == 3:
+            entered.set()
+            release.wait(5.0)
+            time.sleep(0.05)  # still inside when the timer below is due
         busy[0] = False
 
     def timer() -> None:
         overlaps.extend(["timer"] if busy[0] else [])
-        calls.append(("timer", threading.get_ident()))
+        calls.append(("timer", -1, threading.get_ident()))
 
     sender = Client(relay.endpoint, Node.agent(0))
     inline = ZenohTransport(MISSION, Node.agent(1), relay.endpoint, handler, inline=True)
@@ -221,14 +223,22 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
             assert time.monotonic() < deadline, "telemetry did not reach the netsim"
             time.sleep(0.01)
         sender.t.send_radio(1, ack(0, 1, seq=1))
+        sender.t.send_radio(1, ack(0, 1, seq=2))
+        while sender.t.query_stats()["per_link"].get("0->1", {}).get("delivered", 0) < 2:
+            assert time.monotonic() < deadline + 5, "the relay did not deliver"
+            time.sleep(0.01)
+        time.sleep(0.2)
+        assert calls == []  # nobody has polled yet
+        assert inline.poll(0.0) == 2 and [c[:2] for c in calls] == [("msg", 1), ("msg", 2)]
+        sender.t.send_radio(1, ack(0, 1, seq=3))
         assert entered.wait(5.0), "an inline handler runs without anybody polling"
         inline.call_later(0.0, timer)  # due now, while the handler runs
         release.set()
-        assert inline.run(until=lambda: len(calls) == 2, timeout=5.0)
-        assert [c[0] for c in calls] == ["msg", "timer"] and overlaps == []
-        assert calls[0][1] != threading.get_ident() == calls[1][1]
-        sender.t.send_radio(1, ack(0, 1, seq=2))
-        assert inline.run(until=lambda: len(calls) == 3, timeout=5.0)
+        assert inline.run(until=lambda: len(calls) == 4, timeout=5.0)
+        assert [c[:2] for c in calls[2:]] == [("msg", 3), ("timer", -1)] and overlaps == []
+        assert calls[2][2] != threading.get_ident() == calls[3][2]
+        sender.t.send_radio(1, ack(0, 1, seq=4))
+        assert inline.run(until=lambda: len(calls) == 5, timeout=5.0)
         sender.t.send_radio(1, ack(0, 1, seq=9))
         with pytest.raises(ValueError, match="a bug"):
             inline.run(timeout=5.0)
