@@ -39,16 +39,18 @@ arrived: the answering beacon acknowledges the opening one, the chain rounds' fo
 answer to its sender's beacon (the forward goes only over a link its sender knows is up),
 a :class:`ChainBackward` the :class:`ChainForward` it answers, best leader's
 :class:`LeaderSums` the :class:`LeaderSweep` that passed its sender on the way to the
-segment's end, and the left neighbour's next-stage beacon (it committed) our
-:class:`ChainBackward`. A fault-free link then carries 4 messages a stage in the chain
-protocols (two beacons, the forward and the backward; 8 if every message had its own Ack)
-and 9 to 11 in best leader (N = 7: 58 a stage; 14 a link with an Ack for each): two beacons
-and the Ack of the answer, two sweeps, two sums and their Acks, and right of the chain's
-middle a contingency update and its Ack. Off the middle, the sums an agent relays only once
-it has decided (see :func:`~agent.rounds.relays_after_deciding`) acknowledge the sums it
-decided with, and leftwards carry its next contingency instead of an update. Best leader acks
-the answering beacon at once: the end that answered starts its leftward or rightward sweep
-only once it knows the link. An answer can be a round trip to the segment's end away,
+segment's end and its opener's :class:`LeaderSweep` the answer to that end's beacon, and the
+left neighbour's next-stage beacon (it committed) our :class:`ChainBackward`. A fault-free
+link then carries 4 messages a stage in the chain protocols (two beacons, the forward and
+the backward; 8 if every message had its own Ack) and 8 to 11 in best leader (N = 7: 52 a
+stage; 14 a link with an Ack for each): two beacons, two sweeps, two sums and their Acks, and
+right of the chain's middle a contingency update and its Ack. Off the middle, the sums an
+agent relays only once it has decided (see :func:`~agent.rounds.relays_after_deciding`)
+acknowledge the sums it decided with, and leftwards carry its next contingency instead of an
+update. The answering end of a best-leader link starts planning, and so relays the sweeps,
+only once it knows the link; the opener's sweep reaches it no later than the other sweep
+does, except on the link left of the middle of an even chain, whose answer is acknowledged
+at once (see :meth:`AgentProtocol._sweep_in_time`). An answer can be a round trip to the segment's end away,
 longer than the sender's retransmission interval in a long chain or a slow stage: if it
 has not gone out within half that interval the Ack is sent after all
 (deferred, from :meth:`AgentProtocol.tick`). A retransmitted copy is acknowledged explicitly
@@ -448,8 +450,10 @@ class AgentProtocol:
     def _implied_ack(self, msg: Message, now: float) -> list[Output]:
         """The acknowledgement a message carries for one of ours (see the module docstring).
         Returns what follows when it completes a link's handshake (the round may start)."""
-        if msg.KIND in self._FIRST_RIGHTWARDS and msg.sender == self.index - 1:
-            # The left neighbour plans with us: it has our answer to its beacon.
+        if (msg.KIND in self._FIRST_RIGHTWARDS and msg.sender == self.index - 1) or \
+                (msg.KIND == "leader_sweep" and msg.sender == self.index + 1):
+            # The neighbour plans with us, so it knows the link is up: it has our answer to
+            # its beacon (a sweep goes only over a link its sender has decided up).
             link, early = self._find_link(msg.sender, msg.stage)
             if link is not None and link.beacon_seq is not None and self._beacon_acked(link, early) and not early:
                 self._resolve(link)
@@ -552,12 +556,26 @@ class AgentProtocol:
             if msg.sender == self.index + 1 and self.algorithm != "best-leader":
                 # The chain rounds' forward to it follows (it has nothing to do before).
                 out += self._defer_ack(msg, ack, now, self._FIRST_RIGHTWARDS)
+            elif self.algorithm == "best-leader" and msg.answers == link.beacon_seq \
+                    and self._sweep_in_time(msg.sender):
+                out += self._defer_ack(msg, ack, now, ("leader_sweep",))
             else:
                 out += self._count_acks([ack])
         if not early:
             self._resolve(link)
             out += self._maybe_start(now)
         return out
+
+    def _sweep_in_time(self, peer: int) -> bool:
+        """Best leader: whether our sweep to ``peer``, the end that answered our beacon, can
+        be the acknowledgement of that answer: ``peer`` starts planning, and so relays the
+        sweeps, only once it knows the link, and it needs to no sooner than the other sweep
+        reaches it. A sweep from the left end reaches agent ``j`` after ``j`` hops, one from
+        the right end after ``N - 1 - j``; on a tie both wait for the later one, which is
+        what the stage waits for anyway. Only the link left of the middle of an even chain
+        fails this (its right end's leftward sweep comes a hop before our rightward one)."""
+        far = self.n_agents - 1 - peer
+        return peer <= far if peer == self.index + 1 else far <= peer
 
     def _beacon(self, peer: int, stage: int, answers: int = -1) -> Send:
         """Our beacon of ``stage`` to ``peer`` (answering its beacon ``answers``, or opening)."""

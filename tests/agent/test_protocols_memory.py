@@ -21,10 +21,12 @@ def implied_acks(algorithm: str, n: int, final: bool) -> int:
     by an Ack. Everywhere the beacon that answers a link's opening beacon. In the chain rounds
     also: the forward answers that answer, the backward the forward, and the next stage's
     opening beacon the backward (except after the final stage: no beacon follows it). In best
-    leader the sums answer both sweeps, and on a link off the chain's middle the sums relayed
-    once their sender decided also answer the sums it decided with."""
+    leader the sums answer both sweeps, the opener's sweep the answer to its beacon (except on
+    the link left of the middle of an even chain: there the answer is acked at once), and on a
+    link off the chain's middle the sums relayed once their sender decided also answer the
+    sums it decided with."""
     if algorithm == "best-leader":
-        return (n - 1) * 3 + sum(2 * (v + 1) < n - 1 or 2 * v > n - 1 for v in range(n - 1))
+        return (n - 1) * 4 - (n % 2 == 0) + sum(2 * (v + 1) < n - 1 or 2 * v > n - 1 for v in range(n - 1))
     return (n - 1) * (3 + (0 if final else 1))
 
 

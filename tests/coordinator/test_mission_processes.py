@@ -173,7 +173,7 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
         # Beacons both ways and the round, each acknowledged by an Ack or by the answer (see
         # implied_acks in tests/agent/test_protocols_memory.py).
         if algorithm == "best-leader":
-            implied = (n - 1) * 3 + sum(2 * (v + 1) < n - 1 or 2 * v > n - 1 for v in range(n - 1))
+            implied = (n - 1) * 4 - (n % 2 == 0) + sum(2 * (v + 1) < n - 1 or 2 * v > n - 1 for v in range(n - 1))
         else:
             implied = (n - 1) * (3 + (k < stages - 1))
         floor = 2 * (2 * (n - 1) + planning) - implied
