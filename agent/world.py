@@ -99,7 +99,8 @@ class LatticeWorld:
         self.spec = spec
         self.sensor = sensor
         # (what, stage, x) -> candidates or myopic paths: pure functions of the stage and the
-        # position (the field is static), computed ahead by prepare() and kept for one stage.
+        # position (the field is static), computed ahead by prepare(); only the latest
+        # stages asked for are kept (see _remember).
         self._memo: dict[tuple[str, int, int], Any] = {}
         self.lookahead = spec.lookahead
         self.path_shape = (spec.lookahead,)
@@ -134,17 +135,21 @@ class LatticeWorld:
 
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         x = self._x(position)
-        key = ("candidates", stage, x)
+        return self._remember(("candidates", stage, x),
+                              lambda: lattice_candidates(self.spec, self.sensor.window(stage, x), x))
+
+    def _remember(self, key: tuple[str, int, int], compute: Any) -> Any:
         found = self._memo.get(key)
         if found is None:
-            found = self._memo[key] = lattice_candidates(self.spec, self.sensor.window(stage, x), x)
+            # Stages only move forward: what an earlier stage needed is never asked again.
+            self._memo = {k: v for k, v in self._memo.items() if k[1] >= key[1]}
+            found = self._memo[key] = compute()
         return found
 
     def prepare(self, stage: int, position: np.ndarray, algorithm: str) -> None:
         """Compute now what a round of ``algorithm`` at ``stage`` from ``position`` starts
         from (optimal: the candidate set; the others: the best myopic paths), so that the
-        stage's start does not have to; forget what earlier stages needed."""
-        self._memo = {k: v for k, v in self._memo.items() if k[1] >= stage}
+        stage's start does not have to (what earlier stages needed is forgotten)."""
         if algorithm == "optimal":
             self.candidates(stage, position)
         else:
@@ -204,11 +209,8 @@ class LatticeWorld:
         x = self._x(position)
         if extra:  # constrained by a neighbour's fixed path: not known ahead
             return best_myopic_paths(self.spec, self.sensor.window(stage, x), x, extra=self._extra(extra))
-        key = ("myopic", stage, x)
-        found = self._memo.get(key)
-        if found is None:
-            found = self._memo[key] = best_myopic_paths(self.spec, self.sensor.window(stage, x), x)
-        return found
+        return self._remember(("myopic", stage, x),
+                              lambda: best_myopic_paths(self.spec, self.sensor.window(stage, x), x))
 
     def constrained(
         self, stage: int, position: np.ndarray, neighbour_start: np.ndarray, neighbour_paths: np.ndarray,
