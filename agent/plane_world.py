@@ -55,6 +55,9 @@ class PlaneWorld:
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         return self._own
 
+    def prepare(self, stage: int, position: np.ndarray, algorithm: str) -> None:
+        """Nothing to compute ahead: the candidate set is built once, at start-up."""
+
     def fixed(self, stage: int, position: np.ndarray, path: np.ndarray) -> CandidateSet:
         p = self.to_paths(np.asarray(path)[None])
         return CandidateSet(p, np.array([self.path_value(stage, position, path)]), np.zeros(1, dtype=np.int64))

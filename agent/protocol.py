@@ -82,8 +82,6 @@ import dataclasses
 
 from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, LeaderSums, Message, Restart
 
-from planners import CandidateSet
-
 from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round, relays_after_deciding
 from .world import AgentWorld
 
@@ -251,8 +249,6 @@ class AgentProtocol:
         # -> (due time, the Ack to send then, the kind of our answer that makes it needless).
         self._deferred: dict[tuple[int, int, int], tuple[float, Send, tuple[str, ...]]] = {}
         self._ack_delay_s: float | None = None
-        # This stage's candidate set, enumerated while a link is still undecided.
-        self._candidates: CandidateSet | None = None
 
     # -- events --------------------------------------------------------------------------
 
@@ -270,7 +266,6 @@ class AgentProtocol:
             out += self._commit_contingency("superseded by the next stage", now)
         deadline = now + budget_s
         self.stage, self.committed, self.attempt, self.round = stage, False, 0, None
-        self._candidates = None
         self._told_left = False
         self.final = bool(final)
         self.st = st = _StageState(stage, deadline, now + self.timing.probe_fraction * budget_s,
@@ -302,31 +297,30 @@ class AgentProtocol:
             out += self._implied_ack(msg, now)
             out += self._dispatch(msg, now)
         out += self._maybe_start(now)
-        if self.round is None and not self.committed and self.algorithm == "optimal":
+        if self.round is None and not self.committed:
             # Waiting for a link (in the chain rounds the left one is decided by the forward
-            # itself): enumerate our candidates now, not once the forward is here.
-            try:
-                self._candidates = self.world.candidates(stage, self.position)
-            except (ValueError, IndexError):
-                pass  # the round meets the same error and flies the contingency
+            # itself): compute what the round starts from now, not once the message is here.
+            self._prepare(stage)
         return out
 
     def prepare_next(self) -> None:
         """Compute ahead what the next stage's round starts from, once this stage is
         committed: the runner calls it after the commit's messages are out, so the work
         overlaps the rest of the team's stage and the coordinator's round trip, instead of
-        seven agents doing it at once when the next stage starts. Only what the round will
-        use: optimal's candidate sets, best leader's myopic paths, and in best paths the
-        chain's first agent's (the others start from their neighbour's paths)."""
-        prepare = getattr(self.world, "prepare", None)
-        if prepare is None or not self.committed or self.final or not self.synced:
-            return
+        seven agents doing it at once when the next stage starts."""
+        if self.committed and not self.final and self.synced:
+            self._prepare(self.stage + 1)
+
+    def _prepare(self, stage: int) -> None:
+        """Have the world compute what this agent's round of ``stage`` starts from: optimal's
+        candidate sets, best leader's myopic paths, and in best paths the chain's first
+        agent's (the others start from their neighbour's paths)."""
         if self.algorithm == "best-paths" and self.index != 0:
             return
         try:
-            prepare(self.stage + 1, self.position, self.algorithm)
+            self.world.prepare(stage, self.position, self.algorithm)
         except (ValueError, IndexError):
-            pass  # the next stage meets the same error itself and flies the contingency
+            pass  # the round meets the same error itself and flies the contingency
 
     def receive(self, msg: Message, now: float) -> list[Output]:
         """Handle one decoded radio message."""
@@ -686,7 +680,7 @@ class AgentProtocol:
     def _context(self, segment: Segment | None = None) -> RoundContext:
         seg = segment or Segment(first=True, last=True)
         return RoundContext(self.index, self.n_agents, self.stage, self.position, self.world, self.mission,
-                            seg, attempt=self.attempt, seq=self._seq, candidates=self._candidates)
+                            seg, attempt=self.attempt, seq=self._seq)
 
     def _send(self, send: Send, now: float) -> list[Output]:
         st = self.st

@@ -125,9 +125,6 @@ class RoundContext:
     segment: Segment
     attempt: int = 0
     seq: Iterator[int] = field(default_factory=itertools.count)
-    #: This vehicle's full candidate set for the stage, if computed before the round
-    #: (see :meth:`agent.protocol.AgentProtocol.begin_stage`).
-    candidates: CandidateSet | None = None
 
     def header(self, recipient: int) -> dict:
         """Envelope fields of a new message to ``recipient`` (takes the next sequence number)."""
@@ -165,10 +162,7 @@ class ChainRound:
         self.ctx = ctx
         seg = ctx.segment
         w = ctx.world
-        if seg.fixed is not None:
-            self.own = w.fixed(ctx.stage, ctx.position, seg.fixed)
-        else:
-            self.own = ctx.candidates if ctx.candidates is not None else w.candidates(ctx.stage, ctx.position)
+        self.own = w.fixed(ctx.stage, ctx.position, seg.fixed) if seg.fixed is not None else w.candidates(ctx.stage, ctx.position)
         self.arg: np.ndarray | None = None
 
     def start(self) -> Outputs:

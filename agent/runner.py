@@ -227,6 +227,7 @@ class AgentRunner:
         assert self.transport is not None
         p = self.protocol
         committed: Committed | None = None
+        commits = False
         for o in sorted(outputs, key=self._urgency):
             if committed is not None and self._urgency(o) > 2:
                 self._publish_commit(committed)
@@ -243,10 +244,10 @@ class AgentRunner:
                     "telemetry",
                     Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
                 )
-                committed = o
+                committed, commits = o, True
         if committed is not None:
             self._publish_commit(committed)
-        if any(isinstance(o, Committed) for o in outputs):
+        if commits:
             self.protocol.prepare_next()  # after the commit's messages: off the critical path
         if not self.done:
             self._arm()

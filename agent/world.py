@@ -39,6 +39,9 @@ class AgentWorld(Protocol):
     def candidates(self, stage: int, position: np.ndarray) -> CandidateSet:
         """This vehicle's full candidate set for ``stage`` from ``position``."""
 
+    def prepare(self, stage: int, position: np.ndarray, algorithm: str) -> None:
+        """Compute ahead what a round of ``algorithm`` at ``stage`` starts from (may do nothing)."""
+
     def to_paths(self, batch: np.ndarray) -> np.ndarray:
         """Planner or message paths (B, ...) as float paths (B, L, D)."""
 

@@ -582,7 +582,7 @@ def render(result: dict[str, Any]) -> str:
 
 def _render_handlers(result: dict[str, Any]) -> list[str]:
     """Where a stage goes: handler CPU warm and cold, and the critical path they imply."""
-    from bench.handler_cost import CRITICAL_KINDS, EVICT_MB, chain_critical_path_s
+    from bench.handler_cost import EVICT_MB, chain_critical_path_s
 
     handlers, lat, hop = result.get("handlers"), result["latency"], result["hop"]
     if not handlers:
@@ -603,7 +603,7 @@ def _render_handlers(result: dict[str, Any]) -> list[str]:
     ack = (hop.get("ack") or {}).get("one_way_s")
     one_way = ack["median"] if ack else None
     out.append(f"Critical path of a stage, estimated: the first agent's stage start and N-1 handlers of each "
-               f"of {', '.join(f'{a}: {r}/{l}' for a, (r, l) in CRITICAL_KINDS.items())}, plus the 2(N-1) "
+               f"of {', '.join(f'{a}: {r}/{l}' for a, ((r, l), _) in PLANNING.items())}, plus the 2(N-1) "
                f"radio hops of the two passes at the one-way hop measured above ({_ms(one_way)} ms; StageStart "
                f"in and the last commit out are left out, so this is an underestimate)")
     rows = []
@@ -611,7 +611,7 @@ def _render_handlers(result: dict[str, Any]) -> list[str]:
         alg, c = r["algorithm"], handlers.get(r["algorithm"])
         if c is None:
             continue
-        warm, cold = (chain_critical_path_s(c, alg, n, w) for w in ("warm", "cold"))
+        warm, cold = (chain_critical_path_s(c, PLANNING[alg][0], n, w) for w in ("warm", "cold"))
         hops = 2 * (n - 1) * one_way if one_way is not None else None
         central = r["summary"]["centralised_all"]["median"]
         est = cold + hops if cold is not None and hops is not None else None

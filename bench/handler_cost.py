@@ -38,14 +38,6 @@ __all__ = ["EVICT_MB", "handler_costs", "chain_critical_path_s"]
 #: Flushed before every handler call of the cold pass (MiB; the VM reports a 32 MiB L3).
 EVICT_MB = 64
 
-#: Per protocol: the kinds that travel rightwards and leftwards along the critical path.
-CRITICAL_KINDS = {
-    "optimal": ("chain_forward", "chain_backward"),
-    "best-paths": ("chain_forward", "chain_backward"),
-    "best-leader": ("leader_sweep", "leader_sums"),
-}
-
-
 @contextmanager
 def _timed_handlers(evict: np.ndarray | None) -> Iterator[dict[str, list[float]]]:
     """Time every AgentRunner.handle call by message kind (thread CPU seconds) while active."""
@@ -112,10 +104,11 @@ def handler_costs(path: Path, algorithm: str, stages: int) -> dict[str, Any]:
     return out
 
 
-def chain_critical_path_s(costs: dict[str, Any], algorithm: str, n: int, which: str) -> float | None:
+def chain_critical_path_s(costs: dict[str, Any], kinds: tuple[str, str], n: int, which: str) -> float | None:
     """Handler CPU on a stage's critical path (seconds): the first agent's stage start and
-    ``n - 1`` handlers of each of the protocol's two critical kinds (``which``: warm or cold)."""
-    right, left = CRITICAL_KINDS[algorithm]
+    ``n - 1`` handlers of each of the protocol's two planning ``kinds`` (``which``: warm or
+    cold)."""
+    right, left = kinds
     c = costs.get(which, {})
     if not all(k in c for k in ("stage_start", right, left)):
         return None

@@ -198,8 +198,9 @@ class ZenohTransport:
         # Inline dispatch starts with the first poll: the handler's owner is bound by then
         # (the subscribers exist, and may hear something, before this constructor returns).
         self._live = False
-        # One handler, timer or peer call at a time, whichever thread makes it.
-        self._serial = threading.Lock()
+        # One handler, timer or peer call at a time, whichever thread makes it (re-entrant:
+        # _go_live dispatches while holding it).
+        self._serial = threading.RLock()
         # When the polling thread will next look at the timers by itself (inf: it is not
         # waiting, so it will); a new timer due earlier must wake it.
         self._looks_at = math.inf
@@ -347,21 +348,14 @@ class ZenohTransport:
     def _go_live(self) -> int:
         """Handle, in order, what arrived before the first poll, then let later messages be
         handled as they arrive (atomically: no inline call can overtake a queued message)."""
-        n, other = 0, []
+        n = 0
         with self._serial:
             while True:
                 try:
-                    item = self._q.get_nowait()
+                    n += self._dispatch(self._q.get_nowait())
                 except queue.Empty:
                     break
-                if item[0] == "msg":
-                    self._handler(item[1], item[2])
-                    n += 1
-                else:
-                    other.append(item)
             self._live = True
-        for item in other:  # liveliness changes and wake-ups: for the polling loop
-            self._q.put(item)
         return n
 
     def _raise_failure(self) -> None:
