@@ -46,6 +46,8 @@ __all__ = [
     "router_config",
     "client_config",
     "open_session",
+    "RUNTIME",
+    "use_mission_runtime",
     "ZenohTimer",
     "ZenohTransport",
     "query_stats",
@@ -121,14 +123,34 @@ def client_config(connect: str | Iterable[str], *, config_file: str | None = Non
     return _config("client", "connect/endpoints", connect, config_file, extra)
 
 
+#: Zenoh's async runtime in every mission process (the ``ZENOH_RUNTIME`` syntax): each of its
+#: thread pools (``rx``, ``tx``, ``net``, ``acc``) handed over to one ``app`` worker thread.
+#: By default each pool has threads of its own, so a sample crosses several of them between
+#: the socket and a callback (each crossing a futex wake-up, costly in these VMs). With the
+#: runtime on one thread, interleaved N = 7 missions measured stage latency 15-20 % lower
+#: and CPU a stage 15 % lower, in every protocol (the bare router hop: ~140 -> ~90 us). The
+#: Python callbacks are unaffected: zenoh-python runs them on threads of their own.
+RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
+           "net: (handover: app), app: (worker_threads: 1))")
+
+
+def use_mission_runtime() -> None:
+    """Have this process's Zenoh runtime be :data:`RUNTIME`, unless ``$ZENOH_RUNTIME`` names
+    one. Zenoh reads the variable once, when the process opens its first session (children
+    inherit it)."""
+    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
+
+
 def open_session(conf: zenoh.Config, retry_s: float = 0.0) -> zenoh.Session:
-    """Open a session, retrying for up to ``retry_s`` seconds while the router is not up.
+    """Open a session, retrying for up to ``retry_s`` seconds while the router is not up
+    (with :func:`use_mission_runtime`).
 
     Raises
     ------
     TransportError
         If it cannot be opened in time.
     """
+    use_mission_runtime()
     deadline = time.monotonic() + retry_s
     while True:
         try:
