@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Run one agent process; returns the exit status."""
     from coordinator.errors import CoordinatorError  # the scenario loader's errors
     from coordinator.scenario import load_scenario
-    from netsim.zenoh_transport import ZenohTransport
+    from netsim.zenoh_transport import ZenohTransport, use_mission_runtime
 
     try:
         scenario = load_scenario(args.scenario, stages=args.stages)
@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
                 runner.done = True  # the coordinator is gone: nobody will end this mission
                 runner.shutdown_reason = "coordinator lost"
 
+    use_mission_runtime()  # this process holds one session: ours
     try:
         transport = ZenohTransport(
             args.mission, Node.agent(args.index), args.connect, runner.handle,

@@ -48,7 +48,7 @@ from .linkmodel import METRICS, LinkModel
 from .messages import load_key, seal_stats
 from .stdin_watch import watch_stdin
 from .transport import NetsimCore
-from .zenoh_transport import open_session, router_config
+from .zenoh_transport import open_session, router_config, use_mission_runtime
 
 __all__ = ["Relay", "main"]
 
@@ -267,6 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    use_mission_runtime()  # this process holds one session: the router's
     relay = Relay(core, args.listen, config_file=args.zenoh_config)
     try:
         relay.start()

@@ -129,28 +129,28 @@ def client_config(connect: str | Iterable[str], *, config_file: str | None = Non
 #: the socket and a callback (each crossing a futex wake-up, costly in these VMs). With the
 #: runtime on one thread, interleaved N = 7 missions measured stage latency 15-20 % lower
 #: and CPU a stage 15 % lower, in every protocol (the bare router hop: ~140 -> ~90 us). The
-#: Python callbacks are unaffected: zenoh-python runs them on threads of their own.
+#: Python callbacks are unaffected: zenoh-python runs them on threads of their own. Only for
+#: a process with one session (the agents and the netsim set it on start): sessions that
+#: share a process share its runtime, and one flooding them all starves the others.
 RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
            "net: (handover: app), app: (worker_threads: 1))")
 
 
 def use_mission_runtime() -> None:
     """Have this process's Zenoh runtime be :data:`RUNTIME`, unless ``$ZENOH_RUNTIME`` names
-    one. Zenoh reads the variable once, when the process opens its first session (children
-    inherit it)."""
+    one. Zenoh reads the variable once, when the process opens its first session: call it
+    before, in a process that will hold just one session."""
     os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
 
 
 def open_session(conf: zenoh.Config, retry_s: float = 0.0) -> zenoh.Session:
-    """Open a session, retrying for up to ``retry_s`` seconds while the router is not up
-    (with :func:`use_mission_runtime`).
+    """Open a session, retrying for up to ``retry_s`` seconds while the router is not up.
 
     Raises
     ------
     TransportError
         If it cannot be opened in time.
     """
-    use_mission_runtime()
     deadline = time.monotonic() + retry_s
     while True:
         try:
