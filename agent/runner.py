@@ -12,9 +12,10 @@ Zenoh. Inbound (serial, on the transport's thread):
   one is set); anything malformed, forged or of the wrong kind is dropped and counted in
   :attr:`AgentRunner.rejected` — it never reaches the protocol and never raises.
 
-Outbound: radio messages to the netsim, and on commit a :class:`Commit` to the
-coordinator and a :class:`Telemetry` with the position after the step (stamped with the
-next stage, so the netsim uses it for that stage's links).
+Outbound: radio messages to the netsim, and on commit a :class:`Commit`, which the
+coordinator records and the netsim reads as telemetry (row 0 of the plan: the position in
+the next stage, for that stage's links). A :class:`Telemetry` goes out only on start and on
+rejoin.
 """
 
 from __future__ import annotations
@@ -215,38 +216,29 @@ class AgentRunner:
 
     @staticmethod
     def _urgency(o: object) -> int:
-        """Planning messages first (a neighbour waits on them); on a commit then our next
-        position for the netsim, the next stage's beacons (the netsim routes them only once
-        it knows that position), the commit itself; acks last."""
+        """Planning messages first (a neighbour waits on them); then the next stage's
+        beacons (the handshake with a neighbour that has committed is a round trip that the
+        next stage may wait on: the netsim routes them once our commit says where we will
+        be), the commit itself (the coordinator's stage ends with the last); acks last."""
         if isinstance(o, Send):
             kind = o.message.KIND
-            return 4 if kind == "ack" else 2 if kind == "beacon" else 0
-        return 1
+            return 4 if kind == "ack" else 1 if kind == "beacon" else 0
+        return 2
 
     def _emit(self, outputs: list, now: float) -> None:
         assert self.transport is not None
-        p = self.protocol
-        committed: Committed | None = None
         commits = False
         for o in sorted(outputs, key=self._urgency):
-            if committed is not None and self._urgency(o) > 2:
-                self._publish_commit(committed)
-                committed = None
             if isinstance(o, Send):
                 try:
                     self.transport.send_radio(o.recipient, encode(o.message, self.key))
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
             elif isinstance(o, Committed):
-                # Where we will be, for the netsim: our next-stage beacons and our neighbours'
-                # wait there for it (the next stage's start would tell it too, later).
-                self._publish(
-                    "telemetry",
-                    Telemetry(mission=p.mission, sender=p.index, stage=o.stage + 1, position=p.position),
-                )
-                committed, commits = o, True
-        if committed is not None:
-            self._publish_commit(committed)
+                # The netsim reads our next position from it too: our next-stage beacons and
+                # our neighbours' wait there for it (the next stage's start would tell it, later).
+                self._publish_commit(o)
+                commits = True
         if commits:
             self.protocol.prepare_next()  # after the commit's messages: off the critical path
         if not self.done:

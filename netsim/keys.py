@@ -7,9 +7,10 @@ Every key of a mission lives under ``coopsearch/<mission>/``::
                                sender equals <sender>.
     radio/rx/<recipient>       netsim -> agent inbox. Only the netsim publishes here, after the
                                link model allowed the delivery.
-    telemetry/<agent>          agent -> netsim: true position after the last step.
+    telemetry/<agent>          agent -> netsim: true position, on start and on rejoin.
     control/stage              coordinator -> all agents: StageStart, Shutdown.
-    control/commit/<agent>     agent -> coordinator: Commit.
+    control/commit/<agent>     agent -> coordinator and netsim: Commit (its plan's row 0 is the
+                               UAV's position in the next stage: the netsim's telemetry).
     control/hello/<agent>      agent -> coordinator: Hello (once, on start).
     alive/<role>/<id>          liveliness tokens (role: agent, coordinator, netsim).
     netsim/stats               queryable of the netsim: replies with its JSON statistics.

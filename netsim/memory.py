@@ -246,6 +246,8 @@ class MemoryNetwork:
     def _publish_at_router(self, node: Node, channel: str, payload: bytes) -> None:
         if channel == "telemetry":
             self.core.on_telemetry(node.id, payload, self._now)
+        elif channel == "commit":
+            self.core.on_commit(node.id, payload, self._now)  # and on to the coordinator
         elif channel == "clock":
             self.core.on_stage(payload, self._now)
         elif channel == "fault":

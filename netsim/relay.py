@@ -8,7 +8,8 @@ Usage::
 
 One session in ``mode: router`` both hosts the router (agents and the coordinator connect to it
 as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*``,
-``netsim/stage`` and ``netsim/fault``, routes each radio message through the
+``control/commit/*`` (a commit says where its UAV will be), ``netsim/stage`` and
+``netsim/fault``, routes each radio message through the
 :class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.transport.NetsimCore`) and republishes
 it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
 (each sample is routed on the Zenoh callback thread that received it, under one lock; a
@@ -110,6 +111,7 @@ class Relay:
             self._subs = [
                 s.declare_subscriber(keys.radio_tx_all(m), inbound("radio")),
                 s.declare_subscriber(keys.telemetry_all(m), inbound("telemetry")),
+                s.declare_subscriber(keys.control_commit_all(m), inbound("commit")),
                 s.declare_subscriber(keys.netsim_stage(m), inbound("stage")),
                 s.declare_subscriber(keys.netsim_fault(m), inbound("fault")),
             ]
@@ -151,6 +153,11 @@ class Relay:
                 core.on_telemetry(keys.last_id(key), payload, t)
             except NetsimError:
                 core._reject("telemetry")
+        elif kind == "commit":
+            try:
+                core.on_commit(keys.last_id(key), payload, t)
+            except NetsimError:
+                core._reject("commit")
         elif kind == "stage":
             core.on_stage(payload, t)
         elif kind == "fault":

@@ -26,7 +26,9 @@ agent         ``radio``, ``stage``          ``telemetry``, ``commit``, ``hello``
 coordinator   ``commit``, ``hello``         ``stage``, ``fault``, ``clock``
 ============  ============================  ===========================
 
-``fault`` and ``clock`` (:class:`~netsim.messages.StagePositions`) go to the netsim only.
+``fault`` and ``clock`` (:class:`~netsim.messages.StagePositions`) go to the netsim only;
+``telemetry`` (sent on start and rejoin) too. The netsim also reads every ``commit``: row 0
+of the plan is where that UAV will be next stage (so a commit needs no telemetry beside it).
 
 Payloads are encoded :mod:`netsim.messages`; the transport peeks at radio headers (sender and
 recipient must match) but never decodes bodies: validation is the receiver's job.
@@ -42,7 +44,7 @@ from typing import Any, Callable, Protocol, runtime_checkable
 from .errors import FaultError, MessageError, NetsimError, TransportError
 from .faults import fault_from_dict
 from .linkmodel import LinkModel
-from .messages import (BROADCAST, COORDINATOR, FaultCommand, Header, Message, StagePositions, Telemetry, decode,
+from .messages import (BROADCAST, COORDINATOR, Commit, FaultCommand, Header, Message, StagePositions, Telemetry, decode,
                        peek_header, verify)
 
 __all__ = [
@@ -166,9 +168,10 @@ class NetsimCore:
     identically. Times passed in are the caller's clock; mission time (for fault windows) counts
     from the first stage start (:meth:`on_stage`).
 
-    Positions come from two sources: each stage's start says where every UAV is (the
-    coordinator's :class:`~netsim.messages.StagePositions`), and telemetry says where one will
-    be in the next stage as soon as it commits, for the early link probes (see :meth:`_early`).
+    Positions come from three sources: each stage's start says where every UAV is (the
+    coordinator's :class:`~netsim.messages.StagePositions`), an agent's commit says where it
+    will be in the next stage as soon as it commits, for the early link probes (see
+    :meth:`_early`), and telemetry where an agent is when it starts or rejoins.
 
     Parameters
     ----------
@@ -258,7 +261,7 @@ class NetsimCore:
         Agents probe the next stage's links as soon as they commit (see
         :mod:`agent.protocol`), when a neighbour may not have committed, so its position
         for that stage is still unknown. The radio range of a message is that of *its*
-        stage, so it waits for the position (the telemetry of the commit) or the stage's
+        stage, so it waits for the position (the neighbour's commit) or the stage's
         start (which brings every position), whichever comes first.
 
         The netsim may see a stage start later than the agents see theirs (the router hands
@@ -322,6 +325,31 @@ class NetsimCore:
             self.link.set_position(tx_agent, msg.position, msg.stage)
         except NetsimError:
             self._reject("telemetry")
+            return None
+        self._release(t)
+        return msg
+
+    def on_commit(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Commit | None:
+        """Learn from agent ``tx_agent``'s :class:`~netsim.messages.Commit` (on
+        ``control/commit/<tx_agent>``, at time ``t``) where it will be in the next stage: row 0
+        of the plan. An agent's commit is its telemetry (one message instead of two on the
+        stage's critical path); held messages it makes routable go to :meth:`take_released`."""
+        msg = self._decoded(payload)
+        if msg is None:
+            return None
+        if not isinstance(msg, Commit) or msg.mission != self.mission \
+                or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
+            self._reject("commit")
+            return None
+        position = msg.plan[0]
+        dims = self._dimensions()
+        if dims and position.shape[0] not in dims:
+            self._reject("commit_dimension")
+            return None
+        try:
+            self.link.set_position(tx_agent, position, msg.stage + 1)
+        except NetsimError:
+            self._reject("commit")
             return None
         self._release(t)
         return msg

@@ -496,3 +496,50 @@ def test_the_memory_network_delivers_held_messages():
                                                           position=[1.0, 0.0])))
     t.net.run_until_idle()
     assert len(t.radio()) == 1
+
+
+def _commit(i: int, stage: int, plan: list[float], sender: int | None = None, key: bytes | None = None) -> bytes:
+    return m.encode(m.Commit(mission=MISSION, sender=i if sender is None else sender, recipient=m.COORDINATOR,
+                             stage=stage, plan=np.array(plan, dtype=float)[:, None], contingency=False), key)
+
+
+def test_a_commit_tells_the_netsim_where_its_uav_will_be():
+    """An agent's commit of stage k is its telemetry for k+1 (row 0 of the plan): it releases
+    the held early probes, which are then judged by the new positions."""
+    core, p = _one_held_probe()
+    assert core.on_commit(1, _commit(1, 0, [4.0, 5.0]), 0.3) is not None  # 4 apart: out of range
+    assert core.take_released() == []
+    assert list(core.link.position(1, 1)) == [4.0] and core.link.latest_stage(1) == 1
+    s = core.stats()
+    assert s["per_stage"]["1"]["dropped_range"] == 1 and s["rejected"] == {}
+    core, p = _one_held_probe()
+    core.on_commit(1, _commit(1, 0, [2.0, 3.0]), 0.3)  # 2 apart: in range (2.0 is the range)
+    assert core.take_released() == [(0.0, 1, p)]
+
+
+def test_commits_that_do_not_fit_are_refused_and_change_nothing():
+    core, p = _one_held_probe()
+    bad = {"commit": [_commit(1, 0, [1.0], sender=0),  # on agent 1's key, signed as agent 0
+                      _at(1, 1.0, 1)],  # not a commit
+           "commit_dimension": [m.encode(m.Commit(mission=MISSION, sender=1, recipient=m.COORDINATOR, stage=0,
+                                                  plan=np.zeros((2, 2)), contingency=False))]}
+    for payload in bad["commit"] + bad["commit_dimension"]:
+        assert core.on_commit(1, payload, 0.3) is None
+    assert core.on_commit(5, _commit(5, 0, [1.0]), 0.3) is None  # no agent 5 in a team of 2
+    assert core.stats()["rejected"] == {"commit": 3, "commit_dimension": 1}
+    assert core.take_released() == [] and core.link.latest_stage(1) == 0
+
+
+def test_the_memory_network_reads_positions_from_commits():
+    """On the memory network as in the relay: a commit reaches the coordinator and tells the
+    netsim the UAV's next position."""
+    t = Team([0, 1], comm_range=10)
+    t.start(0)
+    t.net.run_until_idle()
+    t.agents[0].publish("commit", m.encode(m.Commit(mission=MISSION, sender=0, recipient=m.COORDINATOR, stage=0,
+                                                    plan=np.array([[3.0, 0.0], [4.0, 0.0]]), contingency=False)))
+    t.net.run_until_idle()
+    core = t.net.core
+    assert core.link.latest_stage(0) == 1 and list(core.link.position(0, 1)) == [3.0, 0.0]
+    assert core.link.latest_stage(1) == 0
+    assert [ch for _, role, _, ch, _ in t.log if role == "coordinator"] == ["commit"]
