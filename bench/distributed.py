@@ -352,8 +352,9 @@ def _echo(endpoint: str, mission: str, seconds: float) -> None:
     """Agent 1 of the hop section: answer every radio message with one like it (to 0)."""
     from netsim import messages as m
     from netsim.transport import Node
-    from netsim.zenoh_transport import ZenohTransport
+    from netsim.zenoh_transport import ZenohTransport, use_mission_runtime
 
+    use_mission_runtime()  # as an agent process runs: Zenoh on one thread, handler inline
     key = m.load_key()
     box: dict[str, Any] = {}
 
@@ -362,7 +363,7 @@ def _echo(endpoint: str, mission: str, seconds: float) -> None:
         reply = _ping_message(msg.KIND, mission, 1, 0, msg.seq)
         box["t"].send_radio(0, m.encode(reply, key))
 
-    with ZenohTransport(mission, Node.agent(1), endpoint, handle) as t:
+    with ZenohTransport(mission, Node.agent(1), endpoint, handle, inline=True) as t:
         box["t"] = t
 
         def watch() -> None:  # exit with the benchmark: EOF on stdin
