@@ -127,9 +127,10 @@ def client_config(connect: str | Iterable[str], *, config_file: str | None = Non
 #: thread pools (``rx``, ``tx``, ``net``, ``acc``) handed over to one ``app`` worker thread.
 #: By default each pool has threads of its own, so a sample crosses several of them between
 #: the socket and a callback (each crossing a futex wake-up, costly in these VMs). With the
-#: runtime on one thread, interleaved N = 7 missions measured stage latency 15-20 % lower
-#: and CPU a stage 15 % lower, in every protocol (the bare router hop: ~140 -> ~90 us). The
-#: Python callbacks are unaffected: zenoh-python runs them on threads of their own. Only for
+#: runtime on one thread the relay's CPU per routed small message fell from ~113 to ~65 us
+#: (``bench`` hop section) and a bare Python router hop from ~140 to ~90 us; the N = 7 stage
+#: latency by ~5 % in optimal and best leader (interleaved A/B, both orders; unchanged in
+#: best paths within this VM's +-10 % noise). The Python callbacks are unaffected: zenoh-python runs them on threads of their own. Only for
 #: a process with one session (the agents and the netsim set it on start): sessions that
 #: share a process share its runtime, and one flooding them all starves the others.
 RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
