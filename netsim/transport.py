@@ -41,6 +41,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol, runtime_checkable
 
+import numpy as np
+
 from .errors import FaultError, MessageError, NetsimError, TransportError
 from .faults import fault_from_dict
 from .linkmodel import LinkModel
@@ -310,46 +312,38 @@ class NetsimCore:
     def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Telemetry | None:
         """Record the position in a telemetry message from ``telemetry/<tx_agent>`` (at
         time ``t``); held messages it makes routable go to :meth:`take_released`."""
-        msg = self._decoded(payload)
-        if msg is None:
-            return None
-        if not isinstance(msg, Telemetry) or msg.mission != self.mission \
-                or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
-            self._reject("telemetry")
-            return None
-        dims = self._dimensions()
-        if dims and msg.position.shape[0] not in dims:
-            self._reject("telemetry_dimension")
-            return None
-        try:
-            self.link.set_position(tx_agent, msg.position, msg.stage)
-        except NetsimError:
-            self._reject("telemetry")
-            return None
-        self._release(t)
-        return msg
+        return self._learn_position(tx_agent, payload, t, Telemetry, "telemetry",
+                                    lambda msg: (msg.position, msg.stage))
 
     def on_commit(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Commit | None:
         """Learn from agent ``tx_agent``'s :class:`~netsim.messages.Commit` (on
         ``control/commit/<tx_agent>``, at time ``t``) where it will be in the next stage: row 0
         of the plan. An agent's commit is its telemetry (one message instead of two on the
         stage's critical path); held messages it makes routable go to :meth:`take_released`."""
+        return self._learn_position(tx_agent, payload, t, Commit, "commit",
+                                    lambda msg: (msg.plan[0], msg.stage + 1))
+
+    def _learn_position(self, tx_agent: int, payload: bytes, t: float, kind: type, reason: str,
+                        where: Callable[[Any], tuple[np.ndarray, int]]) -> Any:
+        """Record the position ``where(msg)`` says (position, stage) of a ``kind`` message that
+        agent ``tx_agent`` sent in this mission, and release what it makes routable; refusals
+        count as ``reason`` (``<reason>_dimension`` for a position of another dimension)."""
         msg = self._decoded(payload)
         if msg is None:
             return None
-        if not isinstance(msg, Commit) or msg.mission != self.mission \
+        if not isinstance(msg, kind) or msg.mission != self.mission \
                 or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
-            self._reject("commit")
+            self._reject(reason)
             return None
-        position = msg.plan[0]
+        position, stage = where(msg)
         dims = self._dimensions()
         if dims and position.shape[0] not in dims:
-            self._reject("commit_dimension")
+            self._reject(f"{reason}_dimension")
             return None
         try:
-            self.link.set_position(tx_agent, position, msg.stage + 1)
+            self.link.set_position(tx_agent, position, stage)
         except NetsimError:
-            self._reject("commit")
+            self._reject(reason)
             return None
         self._release(t)
         return msg

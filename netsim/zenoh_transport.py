@@ -130,9 +130,10 @@ def client_config(connect: str | Iterable[str], *, config_file: str | None = Non
 #: runtime on one thread the relay's CPU per routed small message fell from ~113 to ~65 us
 #: (``bench`` hop section) and a bare Python router hop from ~140 to ~90 us; the N = 7 stage
 #: latency by ~5 % in optimal and best leader (interleaved A/B, both orders; unchanged in
-#: best paths within this VM's +-10 % noise). The Python callbacks are unaffected: zenoh-python runs them on threads of their own. Only for
-#: a process with one session (the agents and the netsim set it on start): sessions that
-#: share a process share its runtime, and one flooding them all starves the others.
+#: best paths within this VM's +-10 % noise). The Python callbacks are unaffected:
+#: zenoh-python runs them on threads of their own. Only for a process with one session (the
+#: agents and the netsim set it on start): sessions that share a process share its runtime,
+#: and one flooding them all starves the others.
 RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
            "net: (handover: app), app: (worker_threads: 1))")
 
