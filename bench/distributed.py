@@ -145,6 +145,24 @@ def _cpu_s(pid: int) -> float:
     return (int(rest[11]) + int(rest[12])) / _TCK
 
 
+def _wait_s(pid: int) -> float | None:
+    """Time the threads of ``pid`` have spent runnable but waiting for a CPU, seconds (the
+    second field of ``/proc/PID/task/TID/schedstat``); None where the kernel does not say."""
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return None
+    total, seen = 0, False
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as fh:
+                total += int(fh.read().split()[1])
+            seen = True
+        except (OSError, IndexError, ValueError):
+            continue
+    return total / 1e9 if seen else None
+
+
 def _memory_kb(pid: int) -> dict[str, int] | None:
     """VmRSS (status) and Pss / Private_Dirty (smaps_rollup) of ``pid`` in kB."""
     try:
@@ -221,12 +239,13 @@ def fly(path: Path, algorithm: str, *, memory: bool = False, cpu_window: tuple[i
     scenario = load_scenario(path)
     n = scenario.team.n_vehicles
     sampler = MemorySampler() if memory else None
-    cpu: dict[int, tuple[float, float, dict[int, float], dict[int, str]]] = {}
+    cpu: dict[int, tuple[float, float, dict[int, float], dict[int, str], dict[int, float | None]]] = {}
 
     def on_stage(rec: Any) -> None:
         if cpu_window is not None and rec.stage in cpu_window:
             kids = _children()
-            cpu[rec.stage] = (time.monotonic(), time.process_time(), {p: _cpu_s(p) for p in kids}, kids)
+            waits = {p: _wait_s(p) for p in [*kids, os.getpid()]}
+            cpu[rec.stage] = (time.monotonic(), time.process_time(), {p: _cpu_s(p) for p in kids}, kids, waits)
 
     if sampler is not None:
         sampler.start()
@@ -268,13 +287,21 @@ def fly(path: Path, algorithm: str, *, memory: bool = False, cpu_window: tuple[i
     if sampler is not None:
         out["memory"] = {"agent": sampler.summary("agent"), "relay": sampler.summary("relay")}
     if cpu_window is not None and all(k in cpu for k in cpu_window):
-        (ta, ca, pa, roles), (tb, cb, pb, _) = cpu[cpu_window[0]], cpu[cpu_window[1]]
+        (ta, ca, pa, roles, wa), (tb, cb, pb, _, wb) = cpu[cpu_window[0]], cpu[cpu_window[1]]
         k = cpu_window[1] - cpu_window[0]
         by_role: dict[str, float] = {"coordinator": (cb - ca) / k}
         for pid, role in roles.items():
             by_role[role] = by_role.get(role, 0.0) + (pb.get(pid, 0.0) - pa[pid]) / k
         out["cpu_s_per_stage"] = {**by_role, "total": sum(by_role.values()), "wall": (tb - ta) / k,
                                   "stages": [cpu_window[0] + 1, cpu_window[1]]}
+        # Run-queue wait: time a process was ready to run but every CPU was taken. Next to
+        # its CPU time it says how much of a stage goes to queueing for the machine's cores.
+        wait_roles = {**roles, os.getpid(): "coordinator"}
+        if all(wa.get(p) is not None and wb.get(p) is not None for p in wait_roles):
+            waits: dict[str, float] = {}
+            for pid, role in wait_roles.items():
+                waits[role] = waits.get(role, 0.0) + max(0.0, wb[pid] - wa[pid]) / k  # type: ignore[operator]
+            out["wait_s_per_stage"] = {**waits, "total": sum(waits.values())}
     return out
 
 
@@ -524,6 +551,16 @@ def render(result: dict[str, Any]) -> str:
                    f"total / CPUs = the shortest stage that CPU allows)")
         out.append(table(["protocol", "relay", "agents", "coordinator", "total", "wall",
                           f"total / {result['cpus']} CPUs", f"{g['latency_ratio']:g}x goal"], cpu_rows))
+    wait_rows = [[r["algorithm"], *(f"{1e3 * r['wait_s_per_stage'].get(k, 0.0):.1f}"
+                                    for k in ("relay", "agent", "coordinator", "total")),
+                  f"{r['wait_s_per_stage'].get('relay', 0.0) / max(r['cpu_s_per_stage'].get('relay', 0.0), 1e-9):.1f}",
+                  f"{r['wait_s_per_stage'].get('total', 0.0) / max(r['cpu_s_per_stage'].get('wall', 0.0), 1e-9):.1f}"]
+                 for r in lat["runs"] if "wait_s_per_stage" in r]
+    if wait_rows:
+        out.append("Run-queue wait per stage over the same stages (ms: time a process was ready to run but both "
+                   "CPUs were taken, from /proc/PID/task/*/schedstat)")
+        out.append(table(["protocol", "relay", "agents", "coordinator", "total", "relay wait / relay CPU",
+                          "total wait / wall"], wait_rows))
     out.append("")
     out.append(f"Scaling, {sc['stages']} stages, spacing {sc['spacing']}, band {tuple(sc['band'])}, L = {sc['lookahead']}, "
                f"deadline {sc['deadline_s']:g} s (load average {', '.join(f'{x:.1f}' for x in sc['loadavg_1min'])})")
