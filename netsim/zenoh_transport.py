@@ -241,6 +241,8 @@ class ZenohTransport:
     def _declare(self) -> None:
         s, m, node = self._session, self.mission, self.node
         self._pubs: dict[str, zenoh.Publisher] = {}
+        # Not express=True: tried on every publisher (and the relay's), best-leader missions
+        # stalled after a few stages, the agents seeing the coordinator's token go (1.10.2).
         if node.role == "agent":
             self._pubs = {
                 "radio": s.declare_publisher(keys.radio_tx(m, node.id), congestion_control=_BLOCK),
