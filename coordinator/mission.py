@@ -41,6 +41,10 @@ __all__ = ["MissionReport", "run_mission", "MESSAGE_COUNTERS", "PROTOCOL_ALGORIT
 
 MESSAGE_COUNTERS = ("sent", "delivered", "dropped_range", "dropped_fault", "bytes")
 
+#: How long the end of a mission waits for the netsim's statistics, seconds (the answer
+#: normally takes milliseconds; a netsim that is gone fails the mission after this).
+STATS_TIMEOUT_S = 10.0
+
 
 @dataclass
 class MissionReport:
@@ -477,7 +481,9 @@ def _run_zenoh(
                     t_end = time.monotonic() + 3.0
                     while time.monotonic() < t_end and tr.peers("agent", timeout=0.5):
                         time.sleep(0.02)
-                netsim = tr.query_stats(key=key)
+                # The mission's one question to the netsim, at its end: give a loaded router
+                # (a flood on a 2-core machine takes its one worker for seconds) time to answer.
+                netsim = tr.query_stats(timeout=STATS_TIMEOUT_S, key=key)
             finally:
                 registry.unregister(name)
             agent_pids = initial_pids or [clock.hellos.get(i) for i in range(n)]
