@@ -24,7 +24,8 @@ A stage, for one agent
    exchange then runs while the rest of the team finishes ``k``, and a stage usually
    starts with its links decided, so planning begins at once. The netsim routes such an
    early beacon with the positions of *its* stage (it holds it until both ends' commits
-   of the stage before, which say where each will be, are in); the verdict is the same as if it had been sent at the start.
+   of the stage before, which say where each will be, are in); the verdict is the same
+   as if it had been sent at the start.
 2. **Planning.** Once both links are decided, the round of :mod:`agent.rounds` runs on
    this agent's segment (the agents between two down links). Planning messages that
    arrive earlier are held for it.

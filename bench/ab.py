@@ -33,7 +33,8 @@ __all__ = ["main"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: What a side runs, from its own tree: the latency scenario of bench.distributed.
+#: What a side runs, from its own tree: the latency scenario of bench.distributed. Spelled
+#: out (keep it in step with ``latency_section``), not imported: BASE may predate any helper.
 _CHILD = """
 import json, statistics, sys, tempfile
 from pathlib import Path
