@@ -24,12 +24,12 @@ from netsim.messages import load_key
 from netsim.stdin_watch import watch_stdin
 from netsim.transport import Node
 from planners import ProblemError
-from planners.lattice import load_spacing_pairs
+from scenario import ScenarioError, load_scenario
+from scenario.world import team_world
 
 from .protocol import AgentProtocol
 from .runner import AgentRunner
-from .sensor import LatticeSensor
-from .world import LatticeWorld
+from .worlds import own_world
 
 __all__ = ["configure_parser", "run", "main"]
 
@@ -51,46 +51,20 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
 
 
-def _own_world(scenario, index: int):  # noqa: ANN001, ANN202 - Scenario, (AgentWorld, int, ndarray)
-    """This UAV's world: its sensor on the lattice, or its own candidate paths in the plane."""
-    from coordinator.errors import CoordinatorError
-
-    if scenario.world == "plane":
-        from coordinator.plane_sim import load_plane_world
-        from planners.plane.candidates import vehicle_candidates
-
-        from .plane_world import PlaneWorld
-
-        pw = load_plane_world(scenario)
-        if not 0 <= index < pw.n_vehicles:
-            raise CoordinatorError(f"--id {index} is outside a team of {pw.n_vehicles}")
-        world = PlaneWorld(vehicle_candidates(pw, index), pw.min_separation, pw.max_separation)
-        return world, pw.n_vehicles, np.asarray(pw.starts[index], dtype=np.float64)
-    if scenario.team is None or scenario.lattice is None:
-        raise CoordinatorError(f"{scenario.source}: not a lattice or plane scenario")
-    n = scenario.team.n_vehicles
-    if not 0 <= index < n:
-        raise CoordinatorError(f"--id {index} is outside a team of {n}")
-    spec, field = scenario.spec, scenario.lattice.field
-    world = LatticeWorld(spec, LatticeSensor(field.rows, field.x_min, spec))
-    return world, n, np.array([float(scenario.team.positions[index])])
-
-
 def run(args: argparse.Namespace) -> int:
     """Run one agent process; returns the exit status."""
-    from coordinator.errors import CoordinatorError  # the scenario loader's errors
-    from coordinator.scenario import load_scenario
     from netsim.zenoh_transport import ZenohTransport, use_mission_runtime
 
     try:
-        scenario = load_scenario(args.scenario, stages=args.stages)
-        world, n, position = _own_world(scenario, args.index)
+        team = team_world(load_scenario(args.scenario, stages=args.stages))
+        world = own_world(team, args.index)
         key = load_key(args.key_file)
-        if args.pair_cache and scenario.world == "lattice":
-            load_spacing_pairs(scenario.spec, args.pair_cache)
-    except (CoordinatorError, NetsimError, ProblemError, OSError, ValueError) as exc:
+        if args.pair_cache:
+            team.load_precomputed(args.pair_cache)
+    except (ScenarioError, NetsimError, ProblemError, OSError) as exc:
         print(f"coopsearch agent: error: {exc}", file=sys.stderr)
         return 2
+    n, position = team.n_vehicles, np.array(team.starts[args.index])
     proto = AgentProtocol(
         index=args.index, n_agents=n, algorithm="optimal", world=world,
         position=position, mission=args.mission, synced=not args.rejoin,

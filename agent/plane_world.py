@@ -19,6 +19,7 @@ from planners import CandidateSet, PairSet
 from planners.candidates import pairs_from_samples, separation_ok
 from planners.myopic import BestPaths
 from planners.plane.candidates import VehicleCandidates
+from scenario.world import plane_contingency
 
 from .world import Side
 
@@ -126,9 +127,7 @@ class PlaneWorld:
         return self._best(ok & self._extra_ok(extra)[None, :])
 
     def straight(self, position: np.ndarray) -> np.ndarray:
-        if self.samples.shape[0] == 0:
-            return np.repeat(np.asarray(position, dtype=np.float64).reshape(1, -1), self.lookahead, axis=0)
-        return self.samples[0].copy()
+        return plane_contingency(self.samples, position, self.lookahead)
 
     def roll(self, path: np.ndarray, steps: int) -> np.ndarray:
         return np.asarray(path, dtype=np.float64).copy()

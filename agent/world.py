@@ -22,6 +22,8 @@ from planners.candidates import pairs_from_samples, separation_ok
 from planners.lattice import lattice_candidates, path_offsets, spacing_pairs
 from planners.myopic import BestPaths, best_constrained_paths, best_myopic_paths
 
+from scenario.world import hold, lattice_roll
+
 from .sensor import LatticeSensor
 
 __all__ = ["AgentWorld", "LatticeWorld", "Side"]
@@ -227,12 +229,7 @@ class LatticeWorld:
         )
 
     def straight(self, position: np.ndarray) -> np.ndarray:
-        return np.full((self.spec.lookahead, 1), float(self._x(position)))
+        return hold(np.array([float(self._x(position))]), self.spec.lookahead)
 
     def roll(self, path: np.ndarray, steps: int) -> np.ndarray:
-        p = np.asarray(path, dtype=np.float64).reshape(self.spec.lookahead, -1)
-        if steps <= 0:
-            return p.copy()
-        if steps >= p.shape[0]:
-            return np.repeat(p[-1:], p.shape[0], axis=0)
-        return np.concatenate([p[steps:], np.repeat(p[-1:], steps, axis=0)], axis=0)
+        return lattice_roll(path, steps)

@@ -233,8 +233,8 @@ def fly(path: Path, algorithm: str, *, memory: bool = False, cpu_window: tuple[i
         budget_s: float = 5.0) -> dict[str, Any]:
     """Fly one spawned mission from ``path`` (stage deadline ``budget_s``); the figures both
     sections need."""
-    from coordinator.mission import run_mission
-    from coordinator.scenario import load_scenario
+    from coordinator.mission.run import run_mission
+    from scenario import load_scenario
 
     scenario = load_scenario(path)
     n = scenario.team.n_vehicles

@@ -166,8 +166,8 @@ def _gap_violations(trajectory: np.ndarray) -> int:
 
 def run_processes(missions: int, stages: int, seed: int = 2003) -> dict[str, Any]:
     """Fly ``missions`` real-process missions under random schedules; per-mission figures."""
-    from coordinator.mission import run_mission
-    from coordinator.scenario import load_scenario
+    from coordinator.mission.run import run_mission
+    from scenario import load_scenario
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
@@ -237,8 +237,8 @@ def run_processes(missions: int, stages: int, seed: int = 2003) -> dict[str, Any
 
 def _memory_mission(args: tuple[str, int, int, float]) -> dict[str, Any]:
     """One in-memory mission under global loss ``p`` (a worker-process entry point)."""
-    from coordinator.analysis import segments
-    from coordinator.memory_mission import run_lattice_memory_mission
+    from coordinator.mission.analysis import segments
+    from coordinator.mission.memory_team import run_lattice_memory_mission
     from netsim.faults import FaultSchedule, fault_from_dict
     from planners import LatticeSpec
 
@@ -321,7 +321,7 @@ def run(quick: bool) -> dict[str, Any]:
 
 
 def _table(headers: list[str], rows: list[list[Any]]) -> str:
-    from coordinator.report import table
+    from coordinator.cli.output import table
 
     return table(headers, rows, right=[False] + [True] * (len(headers) - 1))
 

@@ -82,8 +82,8 @@ def handler_costs(path: Path, algorithm: str, stages: int) -> dict[str, Any]:
     The first pass of each kind is discarded (imports and one-off caches); the scenario at
     ``path`` flies ``stages`` stages in each measured pass.
     """
-    from coordinator.memory_mission import run_lattice_memory_mission
-    from coordinator.scenario import load_scenario
+    from coordinator.mission.memory_team import run_lattice_memory_mission
+    from scenario import load_scenario
 
     scenario = load_scenario(path, stages=stages)
     assert scenario.team is not None and scenario.lattice is not None

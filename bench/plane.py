@@ -32,9 +32,9 @@ from planners import ALGORITHMS, ChainProblem, InfeasibleError as PlannerInfeasi
 from planners.plane.candidates import VehicleCandidates, team_candidates
 from planners.plane.world import PlaneWorld, random_world
 
-from coordinator.errors import InfeasibleError
-from coordinator.plane_plot import plot_plane
-from coordinator.plane_sim import plane_problem, simulate_plane
+from planners import InfeasibleError
+from coordinator.cli.plane_figure import plot_plane
+from coordinator.central.plane import plane_problem, simulate_plane
 
 __all__ = ["NAME", "TITLE", "SCENARIOS", "QUICK_SCENARIOS", "FIGURE_SEED", "run", "render"]
 

@@ -2,9 +2,13 @@
 
 Usage::
 
-    python -m netsim.relay --listen tcp/127.0.0.1:PORT --mission NAME --agents N \\
-        --comm-range R [--metric lateral|euclidean] [--faults FILE.toml] [--seed S] \\
+    python -m netsim.relay [SCENARIO.toml [--stages K]] --listen tcp/127.0.0.1:PORT --mission NAME \\
+        [--agents N] [--comm-range R] [--metric lateral|euclidean] [--faults FILE.toml] [--seed S] \\
         [--key-file PATH] [--zenoh-config FILE.json5] [--stats-out FILE.json] [--watch-stdin]
+
+The team's size, radio range and metric come from the scenario's world adapter
+(:func:`scenario.world.team_world`), the same one the agents and the coordinator use; the
+flags override it, or give them all without a scenario.
 
 One session in ``mode: router`` both hosts the router (agents and the coordinator connect to it
 as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*``,
@@ -51,7 +55,7 @@ from .stdin_watch import watch_stdin
 from .transport import NetsimCore
 from .zenoh_transport import open_session, router_config, use_mission_runtime
 
-__all__ = ["Relay", "main"]
+__all__ = ["Relay", "configure_parser", "run", "main"]
 
 _BLOCK = zenoh.CongestionControl.BLOCK
 
@@ -233,38 +237,56 @@ class Relay:
         self.close()
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m netsim.relay",
-                                description="coopsearch netsim: Zenoh router + radio model")
-    p.add_argument("--listen", required=True, help="endpoint, e.g. tcp/127.0.0.1:7447")
-    p.add_argument("--mission", required=True, help="mission name ([A-Za-z0-9_-], <= 64)")
-    p.add_argument("--agents", required=True, type=int, help="team size N")
-    p.add_argument("--comm-range", required=True, type=float, help="communication range")
-    p.add_argument("--metric", choices=METRICS, default="lateral")
-    p.add_argument("--faults", metavar="FILE", help="fault schedule (TOML)")
-    p.add_argument("--seed", type=int, default=0)
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    """Arguments of the netsim process (``coopsearch netsim`` has the same)."""
+    p.add_argument("scenario", metavar="SCENARIO.toml", nargs="?",
+                   help="take the team's size, radio range and metric from this scenario (either world)")
+    p.add_argument("--listen", required=True, metavar="ENDPOINT", help="e.g. tcp/0.0.0.0:7447")
+    p.add_argument("--mission", default="coopsearch", help="mission name ([A-Za-z0-9_-], <= 64; default: %(default)s)")
+    p.add_argument("--stages", type=int, metavar="K", help="the mission's stage count, when it overrides the scenario's")
+    p.add_argument("--agents", type=int, help="team size N (default: the scenario's)")
+    p.add_argument("--comm-range", type=float, help="radio range (default: the scenario's)")
+    p.add_argument("--metric", choices=METRICS, help="how range is measured (default: the scenario's world's)")
+    p.add_argument("--faults", metavar="FAULTS.toml", help="fault schedule (TOML)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the link model's random draws (default: 0)")
     p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
-    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config (auth, TLS)")
-    p.add_argument("--stats-out", metavar="FILE", help="write the final stats JSON here")
-    p.add_argument("--watch-stdin", action="store_true",
-                   help="exit when stdin reaches EOF (dies with its parent)")
-    return p
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 router config (user/password, TLS)")
+    p.add_argument("--stats-out", metavar="FILE", help=argparse.SUPPRESS)
+    p.add_argument("--watch-stdin", action="store_true", help=argparse.SUPPRESS)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the netsim until SIGTERM/SIGINT; see the module docstring for the CLI."""
-    args = _parser().parse_args(argv)
+def _team(args: argparse.Namespace) -> tuple[int, float, str]:
+    """Team size, radio range and metric: from the scenario, with the flags overriding."""
+    agents, comm_range, metric = args.agents, args.comm_range, args.metric
+    if args.scenario:
+        from scenario import load_scenario
+        from scenario.world import team_world
+
+        world = team_world(load_scenario(args.scenario, stages=args.stages))
+        agents = world.n_vehicles if agents is None else agents
+        comm_range = world.comm_range if comm_range is None else comm_range
+        metric = str(world.metric) if metric is None else metric
+    if agents is None or comm_range is None:
+        raise NetsimError("give a SCENARIO or both --agents and --comm-range")
+    return agents, comm_range, metric or "lateral"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the netsim until SIGTERM/SIGINT (or EOF on stdin); returns the exit status."""
+    from scenario import ScenarioError
+
     try:
         keys.validate_mission(args.mission)
-        if args.agents < 1 or args.agents > 4096:
-            raise NetsimError(f"--agents must be in 1..4096, got {args.agents}")
-        if math.isnan(args.comm_range) or args.comm_range < 0:
-            raise NetsimError(f"--comm-range must be >= 0, got {args.comm_range}")
-        faults = (FaultSchedule.from_toml_file(args.faults, args.agents)
+        n, comm_range, metric = _team(args)
+        if n < 1 or n > 4096:
+            raise NetsimError(f"--agents must be in 1..4096, got {n}")
+        if math.isnan(comm_range) or comm_range < 0:
+            raise NetsimError(f"--comm-range must be >= 0, got {comm_range}")
+        faults = (FaultSchedule.from_toml_file(args.faults, n)
                   if args.faults else None)
-        link = LinkModel(args.agents, args.comm_range, args.metric, faults, args.seed)
+        link = LinkModel(n, comm_range, metric, faults, args.seed)
         core = NetsimCore(args.mission, link, load_key(args.key_file))
-    except NetsimError as exc:
+    except (NetsimError, ScenarioError) as exc:
         print(f"netsim: error: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
@@ -297,6 +319,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             except OSError as exc:
                 print(f"netsim: cannot write {args.stats_out}: {exc}", file=sys.stderr)
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m netsim.relay``: the same as ``coopsearch netsim``."""
+    p = argparse.ArgumentParser(prog="python -m netsim.relay", description="coopsearch netsim: Zenoh router + radio model")
+    configure_parser(p)
+    return run(p.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -18,4 +18,20 @@ class ProblemError(PlannerError, ValueError):
 
 
 class InfeasibleError(PlannerError):
-    """The problem is well formed but no joint plan satisfies the constraints."""
+    """The problem is well formed but no joint plan satisfies the constraints.
+
+    Parameters
+    ----------
+    message : str
+        The one-line reason.
+    stage : int, optional
+        The mission stage at which planning failed (``None`` for a single plan); the
+        message then starts with ``"stage K: "``.
+    """
+
+    exit_status: int = 3
+
+    def __init__(self, message: str = "", *, stage: int | None = None) -> None:
+        self.stage = stage
+        text = " ".join(str(message).split())
+        super().__init__(f"stage {stage}: {text}" if stage is not None else text)

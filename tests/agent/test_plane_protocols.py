@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from agent.plane_world import PlaneWorld
-from coordinator.memory_mission import run_memory_team
+from coordinator.central.plane import plane_problem
+from coordinator.mission import MemoryTeam, SpawnedTeam, TeamSetup, fly
 from planners import InfeasibleError, plan_candidates
-from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
-from coordinator.plane_sim import plane_problem
+from scenario.world import PlaneTeam
 
 PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart"}
 
@@ -27,7 +27,8 @@ def _choice(world: PlaneWorld, plan: np.ndarray) -> int:
 @pytest.mark.parametrize("seed", range(12))
 def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
     pw = random_world(seed, n_vehicles=3, n_threats=15, n_targets=12, k=12)
-    cands = team_candidates(pw)
+    team = PlaneTeam.of(pw)
+    cands = team.candidates
     if any(c.k == 0 for c in cands):
         pytest.skip("a UAV has no candidate path in this world")
     problem = plane_problem(pw, cands)
@@ -41,11 +42,7 @@ def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
         except InfeasibleError:
             ref = None
     worlds = [PlaneWorld(c, pw.min_separation, pw.max_separation) for c in cands]
-    result = run_memory_team(
-        worlds=worlds, make_world=lambda i: worlds[i], positions=np.asarray(pw.starts, dtype=np.float64),
-        algorithm=algorithm, stages=1, comm_range=pw.max_separation, metric="euclidean",
-        lookahead=worlds[0].lookahead, mission="plane",
-    )
+    result = fly(MemoryTeam(algorithm=algorithm), TeamSetup(team, 1, mission="plane"), algorithm, budget_s=1.0)
     rec = result.records[0]
     if ref is None:
         # Nothing feasible: no agent can commit a plan; every one flies its contingency.
@@ -67,11 +64,11 @@ def test_plane_mission_matches_centralised(transport: str) -> None:
     import os
     from pathlib import Path
 
-    from coordinator.mission import run_mission
-    from coordinator.scenario import load_scenario
+    from coordinator.mission.run import run_mission
+    from scenario import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parents[2] / "examples" / "plane.toml")
-    report = run_mission(scenario, "best-leader", transport=transport)
+    report = run_mission(scenario, "best-leader", team=MemoryTeam() if transport == "memory" else SpawnedTeam())
     j = report.to_json()
     assert j["matches_centralised"], j
     assert j["choices"] == j["centralised"]["choices"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coordinator.memory_mission import run_lattice_memory_mission
+from coordinator.mission.memory_team import run_lattice_memory_mission
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
 MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 4}
@@ -244,7 +244,7 @@ def test_run_twice_is_identical() -> None:
                                    stages=stages, comm_range=spec.max_separation)
     assert np.array_equal(a.trajectory, b.trajectory)
     assert a.netsim == b.netsim
-    assert a.virtual_time_s == b.virtual_time_s
+    assert a.elapsed_s == b.elapsed_s
 
 
 def test_short_radio_range_drops_are_counted_and_mission_finishes() -> None:

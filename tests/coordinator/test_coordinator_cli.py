@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import coordinator.cli as cli
+import coordinator.cli.app as cli
 from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation, write, write_json
-from coordinator.cli import DEMO_ALGORITHMS, main
-from coordinator.progress import Progress
+from coordinator.cli.app import DEMO_ALGORITHMS, main
+from coordinator.cli.progress import Progress
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

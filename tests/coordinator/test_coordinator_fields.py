@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coordinator.errors import ScenarioError
-from coordinator.fields import QUANTUM, RandomField, parse_field_csv, random_field
+from scenario.errors import ScenarioError
+from scenario.fields import QUANTUM, RandomField, parse_field_csv, random_field
 
 
 def test_random_field_is_deterministic_per_seed() -> None:

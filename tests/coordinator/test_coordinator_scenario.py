@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from _coordinator_checks import lattice_scenario, write, write_csv
-from coordinator.errors import ScenarioError
-from coordinator.fields import random_field
-from coordinator.scenario import builtin_scenarios, load_builtin_scenario, load_scenario
+from scenario.errors import ScenarioError
+from scenario.fields import random_field
+from scenario import builtin_scenarios, load_builtin_scenario, load_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

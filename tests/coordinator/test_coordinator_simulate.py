@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation
-from coordinator.errors import InfeasibleError, ScenarioError
-from coordinator.scenario import load_scenario
-from coordinator.simulate import SIMULATION_KEYS, StageRecord, simulate
+from planners import InfeasibleError
+from scenario.errors import ScenarioError
+from scenario import load_scenario
+from coordinator.central.lattice import SIMULATION_KEYS, PlannedStage, simulate
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
 ALGS = ("optimal", "best-leader", "best-paths")
@@ -90,7 +91,7 @@ def test_seeded_simulation_is_reproducible(tmp_path: Path) -> None:
 def test_callback_sees_every_stage(tmp_path: Path) -> None:
     rows = grid_field(np.random.default_rng(1), 9, 16)
     p = lattice_scenario(tmp_path, rows, positions=[4, 7], lookahead=2, stages=6)
-    seen: list[StageRecord] = []
+    seen: list[PlannedStage] = []
     result = simulate(load_scenario(p), "optimal", on_stage=seen.append)
     assert [r.stage for r in seen] == list(range(6)) and all(r.stages == 6 for r in seen)
     assert [list(r.next_positions) for r in seen] == result.trajectory[1:].tolist()

@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from coordinator.mission import run_mission
-from coordinator.scenario import Scenario, load_scenario
-from coordinator.simulate import simulate
+from coordinator.mission.run import run_mission
+from scenario import Scenario, load_scenario
+from coordinator.central.lattice import simulate
 
 DATA = Path(__file__).resolve().parent / "data"
 COOPSEARCH = Path(sys.executable).with_name("coopsearch")
@@ -200,7 +200,7 @@ def _check_counts(report: dict[str, Any], memory: dict[str, Any], algorithm: str
 
 
 def _memory_report(scenario: Scenario, algorithm: str) -> dict[str, Any]:
-    return run_mission(scenario, algorithm, transport="memory", budget_s=float(LONG_DEADLINE)).to_json()
+    return run_mission(scenario, algorithm, team=MemoryTeam(algorithm=algorithm), budget_s=float(LONG_DEADLINE)).to_json()
 
 
 # --------------------------------------------------------------------------- fault-free missions

@@ -1,4 +1,4 @@
-"""coordinator.plane_sim: the plane world (paper Example 2) planned end to end.
+"""coordinator.central.plane: the plane world (paper Example 2) planned end to end.
 
 The references here are written from the issue and the paper, not from the code under
 test: feasibility is re-derived from the waypoints with a plain arc-length walk and
@@ -17,17 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coordinator.errors import InfeasibleError, ScenarioError
-from coordinator.plane_sim import (
-    export_problem,
-    format_plane,
-    load_plane_world,
-    plane_world_from_table,
-    simulate_plane,
-    write_problem,
-)
-from coordinator.problems import load_problem, parse_problem, solve
-from coordinator.scenario import load_scenario
+from planners import InfeasibleError
+
+from scenario.errors import ScenarioError
+from coordinator.central.plane import export_problem, format_plane, simulate_plane, write_problem
+from scenario.plane import load_plane_world, plane_world_from_table
+from scenario.problems import load_problem, parse_problem, solve
+from scenario import load_scenario
 from planners import CandidateSet, InfeasibleError as PlannerInfeasible, explicit_problem, plan_candidates
 from planners.chain_dp import brute_force, chain_dp
 from planners.plane.candidates import team_candidates

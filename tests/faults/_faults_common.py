@@ -7,7 +7,6 @@ trajectory, message counts from what the agents' transports sent and their handl
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -16,18 +15,15 @@ from typing import Any, Callable
 import numpy as np
 from hypothesis import strategies as st
 
-from agent.protocol import AgentProtocol
 from agent.runner import AgentRunner
-from agent.sensor import LatticeSensor
-from agent.world import LatticeWorld
-from coordinator.crashes import CrashPlan
-from coordinator.stage_clock import StageClock, StageRecord
+from coordinator.mission import MemoryTeam, StageRecord, TeamSetup, fly
 from netsim.faults import Fault, FaultSchedule, fault_from_dict
 from netsim.linkmodel import LinkModel, Verdict
 from netsim.memory import MemoryNetwork
 from netsim.messages import peek_header
 from netsim.transport import Handler, Node, PeerHandler
 from planners import LatticeSpec
+from scenario.world import LatticeTeam
 
 #: Slack on the stage deadline: a few network hops of the memory network, and float rounding.
 DEADLINE_SLACK_S = 1e-3
@@ -70,7 +66,7 @@ class Case:
         return FaultSchedule(tuple(fault_from_dict(f, f"fault[{i}]", self.n) for i, f in enumerate(self.faults)))
 
     def kwargs(self) -> dict[str, Any]:
-        """Arguments of :func:`coordinator.memory_mission.run_lattice_memory_mission`."""
+        """Arguments of :func:`coordinator.mission.run_lattice_memory_mission`."""
         return dict(spec=self.spec, field=self.field, x_min=0, positions=self.positions, algorithm=self.algorithm,
                     stages=self.stages, comm_range=self.comm_range, faults=self.schedule(), seed=self.seed)
 
@@ -342,54 +338,39 @@ class Instrumented:
     undeliverable: int
 
 
+class InstrumentedTeam(MemoryTeam):
+    """A :class:`MemoryTeam` whose link model keeps its verdicts and whose agents' transports
+    count what they send and receive (same event order, same result)."""
+
+    def __init__(self, case: Case, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.case = case
+        self.log = RadioLog()
+        self.link: RecordingLinkModel | None = None
+
+    def network(self, setup: TeamSetup) -> MemoryNetwork:
+        w = setup.world
+        self.link = RecordingLinkModel(w.n_vehicles, w.comm_range, w.metric, setup.faults, setup.seed)
+        return MemoryNetwork(self.mission, latency=self.latency_s, link=self.link)
+
+    def attach_agent(self, index: int, runner: AgentRunner) -> Any:
+        assert self.net is not None
+        peer: PeerHandler = runner.peer
+        return CountingTransport(self.net.attach(Node.agent(index), _counting_handler(index, runner.handle, self.log),
+                                                 peer), self.log)
+
+
 def run_instrumented(case: Case, *, mission: str = "memory", budget_s: float = 1.0,
                      latency_s: float = 1e-4) -> Instrumented:
-    """Fly ``case`` as :func:`coordinator.memory_mission.run_lattice_memory_mission` does, with a
-    :class:`RecordingLinkModel` and counting agent transports (same event order, same result)."""
-    spec, pos, n = case.spec, case.positions, case.n
-    schedule = case.schedule()
-    link = RecordingLinkModel(n, case.comm_range, "lateral", schedule, case.seed)
-    net = MemoryNetwork(mission, latency=latency_s, link=link)
-    log = RadioLog()
-    incarnations = itertools.count(1)
-
-    def start_agent(i: int, synced: bool = True) -> AgentRunner:
-        world = LatticeWorld(spec, LatticeSensor(case.field, 0, spec))
-        proto = AgentProtocol(index=i, n_agents=n, algorithm=case.algorithm, world=world,
-                              position=np.array([float(pos[i])]), mission=mission, synced=synced)
-        runner = AgentRunner(proto, pid=next(incarnations))  # each (re)start is a new process
-        peer: PeerHandler = runner.peer
-        runner.bind(CountingTransport(net.attach(Node.agent(i), _counting_handler(i, runner.handle, log), peer),
-                                      log))
-        return runner
-
-    runners = [start_agent(i) for i in range(n)]
-    crashes = CrashPlan(schedule)
-    t_start: list[float] = []
-
-    def before_stage(k: int) -> list[str]:
-        if not t_start:
-            t_start.append(net.now())
-        kill, restart = crashes.actions(k, net.now() - t_start[0])
-        for i in kill:
-            net.crash(Node.agent(i))
-        for i in restart:
-            runners[i] = start_agent(i, synced=False)
-            runners[i].hello()
-            clock.await_hello(i)
-        return []
-
-    clock = StageClock(mission=mission, n_agents=n, stages=case.stages, initial=pos[:, None].astype(float),
-                       lookahead=spec.lookahead, budget_s=budget_s, grace_s=budget_s * 0.5,
-                       algorithm=case.algorithm, before_stage=before_stage)
-    clock.bind(net.attach(Node.coordinator(), clock.handle))
-    for r in runners:
-        r.hello()
-    net.run_until_idle()
-    clock.start()
-    net.run_until_idle()
-    traj = np.rint(np.stack([t[:, 0] for t in clock.trajectory])).astype(np.int64)
-    return Instrumented(traj, clock.records, net.stats(), link.verdicts, log, net.undeliverable)
+    """Fly ``case`` as :func:`coordinator.mission.run_lattice_memory_mission` does, on an
+    :class:`InstrumentedTeam`."""
+    world = LatticeTeam.of(case.spec, case.field, 0, case.positions, stages=case.stages, comm_range=case.comm_range)
+    team = InstrumentedTeam(case, latency_s=latency_s, algorithm=case.algorithm)
+    flight = fly(team, TeamSetup(world, case.stages, mission=mission, faults=case.schedule(), seed=case.seed),
+                 case.algorithm, budget_s=budget_s)
+    assert team.link is not None and team.net is not None
+    return Instrumented(flight.trajectory, flight.records, flight.netsim, team.link.verdicts, team.log,
+                        team.net.undeliverable)
 
 
 def verdict_counts(verdicts: list[tuple[int, int, int, Verdict]]) -> dict[int, Counter]:

@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _faults_common import MEASURED, STAGES_FLOWN, TALLY  # noqa: E402
+from _faults_common import MEASURED, STAGES_FLOWN, TALLY
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:  # noqa: ANN001 - pytest hook

@@ -1,7 +1,7 @@
 """``coopsearch fault``: argument handling, and live faults injected into a running mission.
 
 The live tests start ``coopsearch mission ... --json --period`` as a subprocess (with a
-private mission registry), find it with :func:`coordinator.registry.running`, inject faults
+private mission registry), find it with :func:`coordinator.mission.registry.running`, inject faults
 with the ``coopsearch fault`` console script, and check the mission's final report: the
 netsim logged each command, applied the fault at the stage boundary it printed, the team
 split where it should, no separation violation, no agent disturbed by the command itself.
@@ -20,9 +20,9 @@ from typing import Any
 import pytest
 
 from _process_common import MissionRun, coopsearch, lattice_files
-from coordinator import registry
-from coordinator.cli import main
-from coordinator.fault_cli import build_command, current_stage
+from coordinator.mission import registry
+from coordinator.cli.app import main
+from coordinator.cli.fault_commands import build_command, current_stage
 
 # --------------------------------------------------------------------------- arguments
 

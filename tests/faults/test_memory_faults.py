@@ -27,8 +27,8 @@ from hypothesis import HealthCheck, given, note, settings, strategies as st
 from _faults_common import (MEASURED, STAGES_FLOWN, TALLY, Case, band_violations, bad_steps, crashed_at, explain_stage, lattice_case,
                             late_stages, lossy_schedule, run_instrumented, safe_schedule, verdict_counts,
                             write_faults, write_scenario)
-from coordinator.analysis import segments
-from coordinator.memory_mission import MemoryMissionResult, run_lattice_memory_mission
+from coordinator.mission.analysis import segments
+from coordinator.mission import Flight, MemoryTeam, run_lattice_memory_mission
 from netsim.faults import FaultSchedule, fault_from_dict
 from planners import LatticeSpec
 
@@ -39,12 +39,12 @@ PROPERTY = settings(deadline=None, derandomize=True, suppress_health_check=[Heal
                                                                              HealthCheck.data_too_large])
 
 
-def _fly(case: Case) -> MemoryMissionResult:
+def _fly(case: Case) -> Flight:
     note(case.repro())
     return run_lattice_memory_mission(**case.kwargs(), budget_s=BUDGET_S)
 
 
-def _always(case: Case, r: MemoryMissionResult) -> None:
+def _always(case: Case, r: Flight) -> None:
     """What must hold under every schedule."""
     assert r.trajectory.shape == (case.stages + 1, case.n)
     assert len(r.records) == case.stages
@@ -59,7 +59,7 @@ def _always(case: Case, r: MemoryMissionResult) -> None:
         assert not bad and not a["rejected"], a
 
 
-def _tally(name: str, case: Case, r: MemoryMissionResult, violations: list) -> None:
+def _tally(name: str, case: Case, r: Flight, violations: list) -> None:
     t = TALLY.setdefault(name, Counter())
     t["missions"] += 1
     t["stages"] += case.stages
@@ -194,14 +194,14 @@ def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None
 def test_mission_report_counts_what_the_link_model_did(tmp_path_factory: pytest.TempPathFactory,
                                                        case: Case) -> None:
     """``mission --json`` (in memory, from files) reports the verdicts' counts and effects."""
-    from coordinator.mission import run_mission
-    from coordinator.scenario import load_scenario
+    from coordinator.mission.run import run_mission
+    from scenario import load_scenario
 
     d = tmp_path_factory.mktemp("report")
     toml = write_scenario(d, positions=case.positions.tolist(), spec=case.spec, field=case.field,
                           stages=case.stages, comm_range=case.comm_range)
     faults = write_faults(d / "faults.toml", case.faults)
-    report = run_mission(load_scenario(toml), case.algorithm, transport="memory", faults=faults, seed=case.seed,
+    report = run_mission(load_scenario(toml), case.algorithm, team=MemoryTeam(algorithm=case.algorithm), faults=faults, seed=case.seed,
                          budget_s=BUDGET_S).to_json()
     inst = run_instrumented(case, budget_s=BUDGET_S)
     STAGES_FLOWN["report"] += case.stages

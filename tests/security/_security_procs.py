@@ -4,7 +4,7 @@ A :class:`HandMission` starts what ``coopsearch mission`` would spawn, but by ha
 documented multi-machine path): ``coopsearch netsim`` on a free port and N agents through
 :mod:`_counting_agent` (so their rejection counters can be read afterwards), all with
 ``--watch-stdin`` and a pipe on stdin, all killed in :meth:`HandMission.stop`. The test then
-runs the coordinator in-process with ``run_mission(..., spawn=False)``.
+runs the coordinator in-process with ``run_mission(..., team=HandStartedTeam(...))``.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings, strategies as st
 
-from coordinator.stage_clock import StageClock
+from coordinator.mission.stage_clock import StageClock
 from netsim import messages as m
 from netsim.errors import MessageError
 from netsim.linkmodel import LinkModel

@@ -34,10 +34,9 @@ import numpy as np
 import pytest
 import zenoh
 
-import coordinator.mission as mission_mod
-from coordinator.memory_mission import run_lattice_memory_mission
-from coordinator.mission import run_mission
-from coordinator.scenario import load_scenario
+import coordinator.mission.flight as flight_mod
+from coordinator.mission import HandStartedTeam, run_lattice_memory_mission, run_mission
+from scenario import load_scenario
 from netsim import keys
 from netsim import messages as m
 from netsim.errors import TransportError
@@ -49,7 +48,7 @@ EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
 STAGES = 8
 
 
-class RecordingClock(mission_mod.StageClock):
+class RecordingClock(flight_mod.StageClock):
     """The coordinator's stage clock, remembered so the test can read its rejections."""
 
     instances: list["RecordingClock"] = []
@@ -70,7 +69,7 @@ def _fly_attacked(tmp_path: Path, scenario_path: Path, n: int, algorithm: str,
     key_file = tmp_path / "mission.key"
     write_key(key_file)
     RecordingClock.instances.clear()
-    monkeypatch.setattr(mission_mod, "StageClock", RecordingClock)
+    monkeypatch.setattr(flight_mod, "StageClock", RecordingClock)
     scenario = load_scenario(scenario_path)
     with HandMission(scenario_path, n, key_file, tmp_path, comm_range=comm_range,
                      netsim_config=router_config, agent_config=client_config_file) as hm:
@@ -78,10 +77,9 @@ def _fly_attacked(tmp_path: Path, scenario_path: Path, n: int, algorithm: str,
                           config_file=None if rogue_config is None else str(rogue_config))
         try:
             rogue.start()
-            report = run_mission(scenario, algorithm, stages=STAGES, spawn=False,
-                                 connect=hm.endpoint, mission=hm.mission, key_file=str(key_file),
-                                 budget_s=5.0, ready_timeout_s=30.0,
-                                 zenoh_config=None if client_config_file is None else str(client_config_file))
+            team = HandStartedTeam(hm.endpoint, mission=hm.mission, key_file=str(key_file),
+                                   zenoh_config=None if client_config_file is None else str(client_config_file))
+            report = run_mission(scenario, algorithm, team=team, stages=STAGES, budget_s=5.0, ready_timeout_s=30.0)
         finally:
             rogue.stop()
         codes = hm.wait_agents(timeout=15.0)

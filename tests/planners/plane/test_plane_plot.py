@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.path import Path as MplPath
 
-from coordinator.plane_plot import footprint_path, plot_plane
+from coordinator.cli.plane_figure import footprint_path, plot_plane
 from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
 

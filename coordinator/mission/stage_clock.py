@@ -4,8 +4,8 @@ It starts each stage (:class:`StagePositions` to the netsim — where every UAV 
 then :class:`StageStart` with the stage's budget to the agents), collects every
 agent's :class:`Commit`, and records the true trajectory: an agent's UAV moves to row 0
 of what it committed; an agent that committed nothing by the coordinator's deadline
-(crashed, or cut off) is flown on its contingency by its autopilot — the rest of its
-last committed plan, then straight flight — exactly as the agent itself would.
+(crashed, or cut off) is flown on its contingency by its autopilot, by the world adapter's
+rule (:meth:`scenario.world.TeamWorld.roll`) that the agent itself follows.
 
 Timing: as fast as possible (the next stage starts when every agent has committed) or
 every ``period_s`` seconds; either way a stage ends at the latest ``budget_s + grace_s``
@@ -25,6 +25,7 @@ from netsim.errors import MessageError
 from netsim.messages import (COORDINATOR, Commit, Hello, Rejoin, Shutdown, StagePositions, StageStart, decode,
                              encode)
 from netsim.transport import Transport
+from scenario.world import TeamWorld
 
 __all__ = ["StageRecord", "StageClock"]
 
@@ -69,16 +70,14 @@ class StageRecord:
 
 
 class StageClock:
-    """Coordinator state machine for ``stages`` stages of ``n_agents`` agents.
+    """Coordinator state machine for ``stages`` stages of the world's team.
 
     Parameters
     ----------
     mission : str
-    n_agents : int
     stages : int
-    initial : ndarray, shape (N, D)
-        Start positions.
-    lookahead : int
+    world : TeamWorld
+        The scenario's world adapter: start positions and the autopilot's contingency rule.
     budget_s : float
         Each stage's deadline for the agents, seconds from its start.
     grace_s : float
@@ -104,10 +103,8 @@ class StageClock:
         self,
         *,
         mission: str,
-        n_agents: int,
         stages: int,
-        initial: np.ndarray,
-        lookahead: int,
+        world: TeamWorld,
         budget_s: float,
         grace_s: float = 0.0,
         period_s: float | None = None,
@@ -118,18 +115,18 @@ class StageClock:
     ) -> None:
         self.mission = mission
         self.algorithm = algorithm
-        self.n = n_agents
+        self.world = world
+        self.n = world.n_vehicles
         self.stages = stages
         self.budget_s = budget_s
         self.grace_s = grace_s
         self.period_s = period_s
         self.key = key
         self.on_stage = on_stage
-        init = np.asarray(initial, dtype=np.float64)
-        self.trajectory: list[np.ndarray] = [init.reshape(n_agents, -1).copy()]
+        self.trajectory: list[np.ndarray] = [np.array(world.starts, dtype=np.float64)]
         dim = self.trajectory[0].shape[1]
-        # The autopilot's contingency per agent: initially straight flight.
-        self.contingency = [np.repeat(self.trajectory[0][n : n + 1], lookahead, axis=0) for n in range(n_agents)]
+        # The autopilot's contingency per agent, before any plan.
+        self.contingency = [world.contingency(n) for n in range(self.n)]
         self.records: list[StageRecord] = []
         self.hellos: dict[int, int] = {}
         self.rejected: Counter[str] = Counter()
@@ -228,7 +225,7 @@ class StageClock:
                 rec.detail[n] = "no commit: autopilot flew the contingency"
             plan = rec.plans[n]
             nxt[n] = plan[0]
-            self.contingency[n] = np.concatenate([plan[1:], plan[-1:]], axis=0)
+            self.contingency[n] = self.world.roll(plan, 1)
         self.trajectory.append(nxt)
         self.records.append(rec)
         self.current = None

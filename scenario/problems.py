@@ -28,7 +28,7 @@ from planners import (
     CandidateSet,
     ChainProblem,
     FieldWindow,
-    InfeasibleError as PlannerInfeasible,
+    InfeasibleError,
     LatticeSpec,
     Plan,
     PlannerError,
@@ -39,8 +39,8 @@ from planners import (
 )
 from planners.lattice import check_positions
 
-from .errors import InfeasibleError, ScenarioError
-from .scenario import check_lattice_size, planner_error
+from .errors import ScenarioError
+from .loader import check_lattice_size, planner_error
 from .validate import Table, is_number
 
 __all__ = [
@@ -268,7 +268,7 @@ def solve(problem: Problem, algorithm: str) -> Plan:
         if isinstance(problem, LatticeProblem):
             return plan_lattice(problem.spec, problem.window, problem.positions, algorithm)
         return plan_candidates(problem.problem, algorithm)
-    except PlannerInfeasible as exc:
+    except InfeasibleError as exc:
         raise InfeasibleError(f"{algorithm}: {exc}") from exc
     except PlannerError as exc:
         raise ScenarioError(str(exc), source=problem.source) from exc

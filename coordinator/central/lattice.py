@@ -19,12 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from planners import ALGORITHMS, InfeasibleError as PlannerInfeasible, Plan, PlannerError, plan_lattice_with_fallback
+from planners import ALGORITHMS, InfeasibleError, Plan, PlannerError, plan_lattice_with_fallback
 
-from .errors import InfeasibleError, ScenarioError
-from .scenario import LatticeField, Scenario
 
-__all__ = ["SIMULATION_KEYS", "StageRecord", "SimulationResult", "simulate", "collected_returns"]
+from scenario.errors import ScenarioError
+from scenario import LatticeField, Scenario
+
+__all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns"]
 
 #: Keys of :meth:`SimulationResult.to_json`, in order (the distributed mission reuses them).
 SIMULATION_KEYS: tuple[str, ...] = (
@@ -39,7 +40,7 @@ SIMULATION_KEYS: tuple[str, ...] = (
 
 
 @dataclass(frozen=True, eq=False)
-class StageRecord:
+class PlannedStage:
     """What happened at one stage (passed to the progress callback).
 
     Attributes
@@ -155,7 +156,7 @@ def simulate(
     algorithm: str,
     *,
     stages: int | None = None,
-    on_stage: Callable[[StageRecord], None] | None = None,
+    on_stage: Callable[[PlannedStage], None] | None = None,
 ) -> SimulationResult:
     """Fly a lattice scenario centrally, replanning at every stage.
 
@@ -169,7 +170,7 @@ def simulate(
         Stages to fly (default ``scenario.mission.stages``); the field must have at
         least ``stages + lookahead`` rows.
     on_stage : callable, optional
-        Called with a :class:`StageRecord` after every stage (progress, telemetry).
+        Called with a :class:`PlannedStage` after every stage (progress, telemetry).
 
     Returns
     -------
@@ -212,7 +213,7 @@ def simulate(
         window = field.window(k, spec.lookahead)
         try:
             plan = plan_lattice_with_fallback(spec, window, traj[k], algorithm)
-        except PlannerInfeasible as exc:
+        except InfeasibleError as exc:
             raise InfeasibleError(str(exc), stage=k) from exc
         except PlannerError as exc:
             raise ScenarioError(f"stage {k}: {exc}", source=scenario.source) from exc
@@ -227,7 +228,7 @@ def simulate(
         leaders.append(plan.leader)
         if on_stage is not None:
             on_stage(
-                StageRecord(k, n_stages, tuple(map(int, traj[k])), plan, tuple(map(int, traj[k + 1])), stage_return)
+                PlannedStage(k, n_stages, tuple(map(int, traj[k])), plan, tuple(map(int, traj[k + 1])), stage_return)
             )
     traj.setflags(write=False)
     return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders))

@@ -2,7 +2,7 @@
 
 Every loader (scenario TOML, problem JSON, and later the plane, faults and agent tables)
 reads its input through :class:`Table`, so every bad value produces the same kind of
-one-line :class:`~coordinator.errors.ScenarioError` naming the file and the dotted key
+one-line :class:`~scenario.errors.ScenarioError` naming the file and the dotted key
 (``team.positions``, ``vehicles[1].candidates[0].return``). Booleans are never accepted
 as numbers (in Python ``True`` is an ``int``), and numbers must be finite.
 """

@@ -16,7 +16,7 @@ from typing import Any
 
 from netsim.keys import validate_mission
 
-from .errors import CoordinatorError
+from coordinator.errors import CoordinatorError
 
 __all__ = ["runtime_dir", "register", "unregister", "lookup", "running"]
 

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import CoordinatorError
+from coordinator.errors import CoordinatorError
 
 __all__ = ["LaunchError", "Child", "Processes"]
 
@@ -58,7 +58,7 @@ class Processes:
         self.children: list[Child] = []
         self.env = {**os.environ, **(env or {})}
         # Children must import this project even when it is run from a checkout.
-        root = str(Path(__file__).resolve().parent.parent)
+        root = str(Path(__file__).resolve().parents[2])
         self.env["PYTHONPATH"] = os.pathsep.join(p for p in (root, self.env.get("PYTHONPATH", "")) if p)
 
     def spawn(self, name: str, module: str, args: Sequence[str], ready_line: str | None = None,

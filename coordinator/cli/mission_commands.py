@@ -10,11 +10,15 @@ import sys
 
 from netsim.messages import PROTOCOL_ALGORITHMS
 
-from .cli import Command, add_json_argument, positive_int
-from .errors import ScenarioError
-from .scenario import load_scenario
+from typing import TYPE_CHECKING
 
-__all__ = ["COMMANDS"]
+from coordinator.cli.app import Command, add_json_argument, positive_int
+from scenario import ScenarioError, load_scenario
+
+if TYPE_CHECKING:
+    from coordinator.mission import MissionReport, PlaneMissionReport, Team
+
+__all__ = ["COMMANDS", "mission_team", "format_mission", "format_plane_mission", "format_mission_row"]
 
 
 def _configure_mission(p: argparse.ArgumentParser) -> None:
@@ -42,42 +46,52 @@ def _positive(name: str, value: float | None) -> None:
         raise ScenarioError(f"must be a positive number of seconds, got {value}", source="command line", key=name)
 
 
+def mission_team(args: argparse.Namespace) -> Team:
+    """The team ``mission``'s flags ask for: in memory, spawned processes, or parts started by hand."""
+    from coordinator.mission import HandStartedTeam, MemoryTeam, SpawnedTeam
+
+    if args.in_memory:
+        return MemoryTeam(algorithm=args.algorithm)
+    if args.no_spawn:
+        if args.connect is None:
+            raise ScenarioError("--no-spawn needs --connect ENDPOINT", source="command line", key="--connect")
+        return HandStartedTeam(args.connect, mission=args.mission, key_file=args.key_file,
+                               zenoh_config=args.zenoh_config)
+    return SpawnedTeam(endpoint=args.connect, zenoh_config=args.zenoh_config)
+
+
 def _run_mission(args: argparse.Namespace) -> int:
-    from . import report
-    from .mission import run_mission
-    from .progress import Progress
+    from coordinator.cli import output
+    from coordinator.cli.progress import Progress
+    from coordinator.mission import PlaneMissionReport, run_mission
 
     _positive("--period", args.period)
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
+    team = mission_team(args)
     stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
     try:
         result = run_mission(
-            scenario, args.algorithm, stages=args.stages,
-            transport="memory" if args.in_memory else "zenoh",
-            connect=args.connect, spawn=not args.no_spawn, mission=args.mission,
-            period_s=args.period, budget_s=args.deadline, key_file=args.key_file, zenoh_config=args.zenoh_config,
-            faults=args.faults, seed=args.seed,
+            scenario, args.algorithm, team=team, stages=args.stages, mission=args.mission,
+            period_s=args.period, budget_s=args.deadline, faults=args.faults, seed=args.seed,
             on_stage=(lambda rec: bar.advance()) if bar is not None else None,
         )
     finally:
         if bar is not None:
             bar.close()
     if args.json:
-        print(report.dumps(result.to_json()))
-    elif scenario.world == "plane":
-        from .plane_mission import format_plane_mission
-
-        print(format_plane_mission(result))  # type: ignore[arg-type]
+        print(output.dumps(result.to_json()))
+    elif isinstance(result, PlaneMissionReport):
+        print(format_plane_mission(result))
     else:
         print(format_mission(result))
     return 0
 
 
-def format_mission(result) -> str:  # noqa: ANN001 - MissionReport, imported lazily
+def format_mission(result: MissionReport) -> str:
     """A readable summary of a mission and its comparison with the centralised run."""
-    from .report import table
+    from coordinator.cli.output import table
 
     j = result.to_json()
     msgs = j["messages"]["totals"]
@@ -121,7 +135,7 @@ def format_mission(result) -> str:  # noqa: ANN001 - MissionReport, imported laz
 
 def format_mission_row(missions: dict) -> list[str]:
     """One table row per protocol: match, latency, radio traffic."""
-    from .report import table
+    from coordinator.cli.output import table
 
     rows = []
     for alg, m in missions.items():
@@ -137,38 +151,35 @@ def format_mission_row(missions: dict) -> list[str]:
                   "startup s"], rows).splitlines()
 
 
+def format_plane_mission(report: PlaneMissionReport) -> str:
+    """A readable summary of a plane mission."""
+    j = report.to_json()
+    cen = j["centralised"]
+    lines = [
+        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {len(j['choices'])} UAVs, one decision each",
+        f"decentralised choices: {j['choices']}",
+        f"centralised choices:   {cen['choices'] if cen else 'no feasible plan'}",
+        "matches centralised: " + ("yes" if j["matches_centralised"] else "NO"),
+    ]
+    if cen:
+        lines.append(f"team targets {cen['team_targets']}, total length {cen['total_length_km']:.2f} km")
+    m = j["messages"]["totals"]
+    lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['bytes']} bytes")
+    if j["stage_latency_s"] is not None:
+        lines.append(f"latency {1e3 * j['stage_latency_s']:.1f} ms; startup {j['startup_s']:.2f} s")
+    return "\n".join(lines)
+
+
 def _configure_netsim(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", metavar="SCENARIO.toml", nargs="?", help="take team size and comm_range from this scenario")
-    p.add_argument("--listen", required=True, metavar="ENDPOINT", help="e.g. tcp/0.0.0.0:7447")
-    p.add_argument("--mission", default="coopsearch", help="mission name (default: %(default)s)")
-    p.add_argument("--agents", type=positive_int, help="team size (default: the scenario's)")
-    p.add_argument("--comm-range", type=float, help="radio range (default: the scenario's comm_range)")
-    p.add_argument("--faults", metavar="FAULTS.toml", help="fault schedule")
-    p.add_argument("--seed", type=int, default=0, help="seed of the link model's random draws")
-    p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
-    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 router config (user/password, TLS)")
-    p.add_argument("--watch-stdin", action="store_true", help=argparse.SUPPRESS)
+    from netsim.relay import configure_parser
+
+    configure_parser(p)
 
 
 def _run_netsim(args: argparse.Namespace) -> int:
-    from netsim.relay import main as relay_main
+    from netsim.relay import run
 
-    agents, comm_range = args.agents, args.comm_range
-    if args.scenario:
-        scenario = load_scenario(args.scenario)
-        if scenario.team is not None:
-            agents = agents or scenario.team.n_vehicles
-            comm_range = comm_range if comm_range is not None else scenario.team.comm_range
-    if agents is None or comm_range is None:
-        raise ScenarioError("give a SCENARIO or both --agents and --comm-range", source="command line", key="netsim")
-    argv = ["--listen", args.listen, "--mission", args.mission, "--agents", str(agents),
-            "--comm-range", repr(float(comm_range)), "--seed", str(args.seed)]
-    for flag, value in (("--faults", args.faults), ("--key-file", args.key_file), ("--zenoh-config", args.zenoh_config)):
-        if value:
-            argv += [flag, value]
-    if args.watch_stdin:
-        argv.append("--watch-stdin")
-    return relay_main(argv)
+    return run(args)
 
 
 def _configure_agent(p: argparse.ArgumentParser) -> None:

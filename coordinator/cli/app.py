@@ -28,12 +28,14 @@ from typing import NoReturn
 
 from planners import ALGORITHMS
 
-from . import report
-from .errors import CoordinatorError, InfeasibleError, ScenarioError
-from .problems import load_problem, solve
-from .progress import Progress
-from .scenario import Scenario, load_builtin_scenario, load_scenario
-from .simulate import SimulationResult, simulate
+from coordinator.cli import output
+from coordinator.errors import CoordinatorError
+from planners import InfeasibleError
+from scenario.errors import ScenarioError
+from scenario.problems import load_problem, solve
+from coordinator.cli.progress import Progress
+from scenario import Scenario, load_builtin_scenario, load_scenario
+from coordinator.central.lattice import SimulationResult, simulate
 
 __all__ = [
     "Command",
@@ -50,7 +52,7 @@ __all__ = [
 ]
 
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
-COMMAND_MODULES: tuple[str, ...] = ("coordinator.mission_cli", "coordinator.fault_cli")
+COMMAND_MODULES: tuple[str, ...] = ("coordinator.cli.mission_commands", "coordinator.cli.fault_commands")
 
 #: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
 DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))
@@ -171,7 +173,7 @@ def _configure_demo(p: argparse.ArgumentParser) -> None:
 def _run_plan(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem)
     plan = solve(problem, args.algorithm)
-    print(report.dumps(report.plan_json(plan, problem)) if args.json else report.format_plan(plan, problem))
+    print(output.dumps(output.plan_json(plan, problem)) if args.json else output.format_plan(plan, problem))
     return 0
 
 
@@ -184,14 +186,15 @@ def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, lab
 
 def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
     # Imported here: the plane world pulls in scipy and networkx, which lattice runs never need.
-    from .plane_sim import format_plane, load_plane_world, simulate_plane, write_problem
+    from coordinator.central.plane import format_plane, simulate_plane, write_problem
+    from scenario.plane import load_plane_world
 
     if args.stages is not None:
         raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
     result = simulate_plane(load_plane_world(scenario), args.algorithm)
     if args.export_problem:
         write_problem(args.export_problem, result.world, result.candidates)
-    print(report.dumps(result.to_json()) if args.json else format_plane(result))
+    print(output.dumps(result.to_json()) if args.json else format_plane(result))
     return 0
 
 
@@ -202,7 +205,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if args.export_problem:
         raise ScenarioError("only plane scenarios export a problem", source="command line", key="--export-problem")
     result = _simulate_lattice(scenario, args.algorithm, json_out=args.json)
-    print(report.dumps(result.to_json()) if args.json else report.format_simulation(result, scenario))
+    print(output.dumps(result.to_json()) if args.json else output.format_simulation(result, scenario))
     return 0
 
 
@@ -213,12 +216,12 @@ def _run_demo(args: argparse.Namespace) -> int:
     }
     missions = {} if args.central_only else _demo_missions(scenario, json_out=args.json)
     if args.json:
-        print(report.dumps({"scenario": DEMO_SCENARIO, "runs": [r.to_json() for r in results.values()],
+        print(output.dumps({"scenario": DEMO_SCENARIO, "runs": [r.to_json() for r in results.values()],
                             "missions": {a: m.to_json() for a, m in missions.items()}}))
     else:
-        print(report.format_demo(scenario, results))
+        print(output.format_demo(scenario, results))
         if missions:
-            from .mission_cli import format_mission_row
+            from coordinator.cli.mission_commands import format_mission_row
 
             print("\nThe same team as separate OS processes (one per UAV, plus the netsim), over Zenoh:")
             for line in format_mission_row(missions):
@@ -228,7 +231,7 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 def _demo_missions(scenario: Scenario, *, json_out: bool) -> dict:
     """Fly the demo scenario decentralised, one process per UAV, for each protocol."""
-    from .mission import PROTOCOL_ALGORITHMS, run_mission
+    from coordinator.mission.run import PROTOCOL_ALGORITHMS, run_mission
 
     out = {}
     stages = scenario.mission.stages if scenario.mission is not None else 1

@@ -15,9 +15,9 @@ import numpy as np
 
 from planners import Plan
 
-from .problems import LatticeProblem, Problem
-from .scenario import LatticeField, Scenario
-from .simulate import SimulationResult
+from scenario.problems import LatticeProblem, Problem
+from scenario import LatticeField, Scenario
+from coordinator.central.lattice import SimulationResult
 
 __all__ = [
     "dumps",

@@ -24,7 +24,7 @@ once (mid-stage: not in the safe class). ``--for-stages K`` (or ``--until-stage 
 ends it at a stage boundary too; without either it lasts until cleared. ``clear`` and
 ``link-up`` act at once, mid-stage: to end a fault at a boundary, give it a window.
 
-How it works: the mission is looked up in :mod:`coordinator.registry` (endpoint and
+How it works: the mission is looked up in :mod:`coordinator.mission.registry` (endpoint and
 HMAC key); the command opens a client session to the mission's router (without a
 liveliness token: see :class:`_FaultBus`), publishes a signed
 :class:`~netsim.messages.FaultCommand` on the coordinator's ``netsim/fault`` key and polls the netsim's statistics until the
@@ -41,8 +41,9 @@ import math
 import time
 from typing import Any
 
-from .cli import Command, positive_int
-from .errors import CoordinatorError, ScenarioError
+from coordinator.cli.app import Command, positive_int
+from coordinator.errors import CoordinatorError
+from scenario.errors import ScenarioError
 
 __all__ = ["COMMANDS", "ACTIONS", "build_command", "FaultRequest"]
 
@@ -208,7 +209,7 @@ def _window(args: argparse.Namespace, current: int) -> tuple[dict[str, int], str
 
 
 def _run_list() -> int:
-    from . import registry
+    from coordinator.mission import registry
 
     missions = registry.running()
     if not missions:
@@ -292,7 +293,7 @@ def _run_fault(args: argparse.Namespace) -> int:
     from netsim.faults import fault_from_dict
     from netsim.messages import COORDINATOR, FaultCommand, encode
 
-    from . import registry
+    from coordinator.mission import registry
 
     entry = registry.lookup(args.mission)  # CoordinatorError (exit 1) if not running
     key = bytes.fromhex(entry["key"]) if entry.get("key") else None

@@ -73,7 +73,7 @@ MAX_PATHS: int = 1_000_000
 #: typo in the scenario (the planners themselves accept up to planners.lattice.MAX_CONTROLS).
 MAX_CONTROLS: int = 128
 
-_BUILTIN_PACKAGE = "coordinator.scenarios"
+_BUILTIN_PACKAGE = "scenario.builtin"
 
 
 @dataclass(frozen=True)
@@ -434,7 +434,7 @@ def load_scenario(path: str | Path, *, stages: int | None = None) -> Scenario:
 
 
 def builtin_scenarios() -> tuple[str, ...]:
-    """Names of the scenarios shipped in :mod:`coordinator.scenarios` (without ``.toml``)."""
+    """Names of the scenarios shipped in :mod:`scenario.builtin` (without ``.toml``)."""
     root = resources.files(_BUILTIN_PACKAGE)
     return tuple(sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml")))
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
 
-from .stage_clock import StageRecord
+from coordinator.mission.stage_clock import StageRecord
 
 __all__ = ["violations", "segments", "plan_differences", "stage_cause"]
 

@@ -1,0 +1,13 @@
+"""The centralised runs: the reference every decentralised mission is compared with.
+
+:mod:`coordinator.central.lattice`
+    The receding-horizon lattice run (``coopsearch simulate``) -> :class:`SimulationResult`.
+:mod:`coordinator.central.plane`
+    The plane world planned end to end (one decision a UAV) -> :class:`PlaneResult`.
+"""
+
+from .lattice import PlannedStage, SimulationResult, collected_returns, simulate, sum_in_order
+from .plane import PlaneResult, simulate_plane
+
+__all__ = ["PlannedStage", "SimulationResult", "simulate", "collected_returns", "sum_in_order", "PlaneResult",
+           "simulate_plane"]

@@ -1,0 +1,268 @@
+"""Teams of OS processes over Zenoh: spawned by the coordinator, or started by hand.
+
+:class:`ZenohTeam` is everything after the parts are up: the coordinator's Zenoh session to the
+netsim's router, waiting for every agent's liveliness and Hello, running the stages, the mission
+registry entry (``coopsearch fault MISSION ...`` finds it there) and the netsim's statistics at
+the end. :class:`SpawnedTeam` also starts the netsim and one agent process per UAV (spawned,
+never forked; each watches its stdin, so nothing outlives the mission), kills and restarts them
+for crash faults. :class:`HandStartedTeam` connects to parts started with ``coopsearch netsim``
+and ``coopsearch agent``, on this machine or others.
+"""
+
+from __future__ import annotations
+
+import atexit
+import secrets
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+from netsim.errors import NetsimError
+from netsim.messages import load_key
+from netsim.transport import Handler, Node, Transport
+
+from coordinator.errors import CoordinatorError
+
+from . import registry
+from .launcher import Child, LaunchError, Processes
+from .stage_clock import StageClock
+from .team import TeamSetup
+
+__all__ = ["STATS_TIMEOUT_S", "ZenohTeam", "SpawnedTeam", "HandStartedTeam"]
+
+#: How long the end of a mission waits for the netsim's statistics, seconds (the answer
+#: normally takes milliseconds; a netsim that is gone fails the mission after this).
+STATS_TIMEOUT_S = 10.0
+
+
+class ZenohTeam:
+    """A team whose parts are reachable through a Zenoh router at :attr:`endpoint`.
+
+    Parameters
+    ----------
+    zenoh_config : str, optional
+        Zenoh JSON5 config of the coordinator's client session (user/password, TLS).
+    """
+
+    transport_name = "zenoh"
+
+    def __init__(self, *, zenoh_config: str | None = None) -> None:
+        self.zenoh_config = zenoh_config
+        self.mission = ""
+        self.key: bytes | None = None
+        self.endpoint = ""
+        self.n = 0
+        self._transport: Any = None
+        self._registered = False
+
+    def start(self, setup: TeamSetup) -> None:
+        self.n = setup.world.n_vehicles
+
+    def connect(self, handler: Handler) -> Transport:
+        from netsim.zenoh_transport import ZenohTransport
+
+        try:
+            self._transport = ZenohTransport(self.mission, Node.coordinator(), self.endpoint, handler,
+                                             connect_timeout=self._connect_timeout_s,
+                                             config_file=self.zenoh_config)
+        except NetsimError as exc:
+            raise LaunchError(f"cannot reach the netsim at {self.endpoint}: {exc}") from exc
+        return self._transport
+
+    _connect_timeout_s = 60.0
+
+    def grace_s(self, budget_s: float) -> float:
+        return max(0.5, budget_s * 0.5)
+
+    def _why_silent(self) -> str:
+        """What is known about agents that did not come up (their processes' last words)."""
+        return ""
+
+    def await_ready(self, clock: StageClock, timeout_s: float) -> float:
+        tr = self._transport
+        try:
+            tr.wait_for_peers([("agent", i) for i in range(self.n)], timeout=timeout_s)
+        except NetsimError as exc:
+            why = self._why_silent()
+            raise LaunchError(f"agents did not come up within {timeout_s:.0f} s{': ' + why if why else ''}") from exc
+        # Every agent says Hello on seeing our token (its first, on start, may have gone
+        # before we subscribed). Start only once all have: a Hello that arrives after
+        # stage 0 began would read as a restarted process and be rejoined.
+        if not tr.run(until=lambda: len(clock.hellos) == self.n, timeout=timeout_s):
+            silent = sorted(set(range(self.n)) - set(clock.hellos))
+            raise LaunchError(f"agents {silent} did not say Hello within {timeout_s:.0f} s")
+        tr.poll(0.05)  # their start positions (telemetry) reach the netsim on the same path
+        self._hellos = clock.hellos
+        registry.register(self.mission, self.endpoint, self.key)  # for `coopsearch fault MISSION ...`
+        self._registered = True
+        return time.monotonic() - self._t0
+
+    def run(self, until: Callable[[], bool], timeout_s: float) -> bool:
+        return bool(self._transport.run(until=until, timeout=timeout_s))
+
+    def now(self) -> float:
+        return float(self._transport.now())
+
+    def crash(self, agent: int) -> str | None:
+        return None
+
+    def after_crashes(self) -> None:
+        time.sleep(0.05)  # let the liveliness of the killed agents lapse first
+
+    def restart(self, agent: int) -> str | None:
+        return None
+
+    def _settle(self) -> None:
+        """Before the statistics: let the last stage's messages arrive."""
+
+    def finish(self) -> dict[str, Any]:
+        self._settle()
+        # The mission's one question to the netsim, at its end: give a loaded router
+        # (a flood on a 2-core machine takes its one worker for seconds) time to answer.
+        return dict(self._transport.query_stats(timeout=STATS_TIMEOUT_S, key=self.key))
+
+    def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
+        return [{"rejected": clock.agent_rejected.get(i, {})} for i in range(self.n)]
+
+    def processes(self) -> dict[str, Any]:
+        hellos = getattr(self, "_hellos", {})
+        return {"netsim": None, "agents": [hellos.get(i) for i in range(self.n)], "restarted": [],
+                "endpoint": self.endpoint}
+
+    def close(self) -> None:
+        if self._registered:
+            registry.unregister(self.mission)
+            self._registered = False
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+
+class HandStartedTeam(ZenohTeam):
+    """Parts started by hand: a netsim at ``endpoint`` and its agents.
+
+    Parameters
+    ----------
+    endpoint : str
+        The netsim's router, e.g. ``tcp/HOST:7447``.
+    mission : str, optional
+        The name the parts were started with (default ``coopsearch``, theirs too).
+    key_file : str, optional
+        The mission HMAC key file (else ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY``).
+    zenoh_config : str, optional
+    """
+
+    def __init__(self, endpoint: str, *, mission: str | None = None, key_file: str | None = None,
+                 zenoh_config: str | None = None) -> None:
+        super().__init__(zenoh_config=zenoh_config)
+        self.endpoint = endpoint
+        self._mission = mission
+        self._key_file = key_file
+
+    def start(self, setup: TeamSetup) -> None:
+        super().start(setup)
+        self.mission = self._mission or setup.mission or "coopsearch"
+        try:
+            self.key = load_key(self._key_file)
+        except NetsimError as exc:
+            raise CoordinatorError(f"mission key: {exc}") from exc
+        self._t0 = time.monotonic()
+
+
+class SpawnedTeam(ZenohTeam):
+    """The netsim and one agent per UAV, spawned as child processes of this one.
+
+    Parameters
+    ----------
+    endpoint : str, optional
+        Where the netsim's router listens (default: a free TCP port of 127.0.0.1).
+    zenoh_config : str, optional
+    ready_timeout_s : float
+        How long the netsim may take to become ready.
+    """
+
+    def __init__(self, *, endpoint: str | None = None, zenoh_config: str | None = None,
+                 ready_timeout_s: float = 60.0) -> None:
+        super().__init__(zenoh_config=zenoh_config)
+        self._endpoint = endpoint
+        self.ready_timeout_s = ready_timeout_s
+        self._procs: Processes | None = None
+        self._agents: dict[int, Child] = {}
+        self._initial_pids: list[int] = []
+        self._restarted: list[int] = []
+        self._netsim_pid: int | None = None
+        self._pair_dir: str | None = None
+        self._setup: TeamSetup | None = None
+
+    def start(self, setup: TeamSetup) -> None:
+        from netsim.zenoh_transport import free_tcp_port
+
+        super().start(setup)
+        if setup.scenario_path is None:
+            raise CoordinatorError("a spawned mission needs a scenario file the agents can load")
+        self._setup = setup
+        self.mission = setup.mission or f"m{secrets.token_hex(4)}"
+        # A fresh HMAC key per mission, handed to the children in their environment
+        # (never on a command line, where ps would show it).
+        self.key = secrets.token_bytes(32)
+        self._t0 = time.monotonic()
+        self._procs = procs = Processes(env={"COOPSEARCH_KEY": self.key.hex()})
+        # What every agent would compute alike at start-up, computed once and shared.
+        self._pair_dir = tempfile.mkdtemp(prefix="coopsearch-pairs-")
+        atexit.register(shutil.rmtree, self._pair_dir, True)  # also when the mission fails
+        setup.world.share_precomputed(self._pair_dir)
+        self.endpoint = self._endpoint or f"tcp/127.0.0.1:{free_tcp_port()}"
+        netsim_args = [setup.scenario_path, "--stages", str(setup.stages), "--listen", self.endpoint,
+                       "--mission", self.mission, "--seed", str(setup.seed)]
+        if setup.faults_path is not None:
+            netsim_args += ["--faults", str(setup.faults_path)]
+        self._connect_timeout_s = self.ready_timeout_s
+        child = procs.spawn("netsim", "netsim.relay", netsim_args, ready_line="READY", timeout_s=self.ready_timeout_s)
+        self._netsim_pid = child.pid
+        for i in range(self.n):
+            self._agents[i] = procs.spawn(f"agent {i}", "agent.main", self._agent_args(i))
+        self._initial_pids = [self._agents[i].pid for i in sorted(self._agents)]
+
+    def _agent_args(self, i: int) -> list[str]:
+        assert self._setup is not None and self._pair_dir is not None
+        return ["--id", str(i), "--connect", self.endpoint, "--mission", self.mission, "--stages",
+                str(self._setup.stages), "--pair-cache", self._pair_dir, str(self._setup.scenario_path)]
+
+    def _why_silent(self) -> str:
+        assert self._procs is not None
+        return "; ".join(f"{c.name}: {' '.join(c.stderr_tail[-2:])}" for c in self._procs.failed())
+
+    def crash(self, agent: int) -> str | None:
+        child = self._agents[agent]
+        child.proc.kill()  # SIGKILL: the autopilot flies the contingency
+        child.proc.wait()
+        return f"agent {agent} crashed (pid {child.pid} killed)"
+
+    def restart(self, agent: int) -> str | None:
+        assert self._procs is not None
+        self._agents[agent] = child = self._procs.spawn(f"agent {agent} (restart)", "agent.main",
+                                                        self._agent_args(agent) + ["--rejoin"])
+        self._restarted.append(child.pid)
+        return f"agent {agent} restarted (pid {child.pid})"
+
+    def _settle(self) -> None:
+        # The last stage's acks and updates are still in flight after Shutdown: count them
+        # too, once the agents have left (their tokens are gone).
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end and self._transport.peers("agent", timeout=0.5):
+            time.sleep(0.02)
+
+    def processes(self) -> dict[str, Any]:
+        return {"netsim": self._netsim_pid, "agents": list(self._initial_pids), "restarted": list(self._restarted),
+                "endpoint": self.endpoint}
+
+    def close(self) -> None:
+        super().close()
+        if self._procs is not None:
+            self._procs.stop()
+            self._procs = None
+        if self._pair_dir is not None:
+            shutil.rmtree(self._pair_dir, ignore_errors=True)
+            self._pair_dir = None

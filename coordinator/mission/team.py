@@ -1,0 +1,128 @@
+"""The Team seam: whatever runs a mission's netsim and agents, seen from the coordinator.
+
+:func:`coordinator.mission.run.fly` drives a mission through this one interface, so the stage
+clock, crash handling and the report are written once for every runtime:
+
+* :class:`~coordinator.mission.memory_team.MemoryTeam` — one process, the in-memory network,
+  virtual time (deterministic; thousands of stages in the tests);
+* :class:`~coordinator.mission.process_team.SpawnedTeam` — the netsim and every agent spawned as
+  OS processes, talking over Zenoh;
+* :class:`~coordinator.mission.process_team.HandStartedTeam` — parts started by hand
+  (``coopsearch netsim`` / ``coopsearch agent``), possibly on other machines: connect to them.
+
+A container runtime is one more implementation: it starts the same parts in containers and is a
+:class:`~coordinator.mission.process_team.ZenohTeam` for everything after start-up.
+
+The life of a team, as :func:`~coordinator.mission.run.fly` calls it::
+
+    team.start(setup)                  # bring up the netsim and the agents
+    transport = team.connect(handler)  # the coordinator's own transport, for the stage clock
+    team.await_ready(clock)            # every agent has said Hello
+    clock.start(); team.run(until=lambda: clock.done, timeout_s=...)
+    stats = team.finish()              # the netsim's statistics, once the last messages settled
+    team.close()                       # always: nothing of the team outlives the mission
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
+
+from netsim.faults import FaultSchedule
+from netsim.transport import Handler, Transport
+from scenario.world import TeamWorld
+
+if TYPE_CHECKING:
+    from .stage_clock import StageClock
+
+__all__ = ["TeamSetup", "Team"]
+
+
+@dataclass(frozen=True)
+class TeamSetup:
+    """What a team needs to start a mission.
+
+    Attributes
+    ----------
+    world : TeamWorld
+        The scenario's world adapter (team size, starts, radio range and metric).
+    stages : int
+        Stages the mission flies (agents of a random field extend it to this length).
+    mission : str or None
+        Mission name; ``None``: the team picks one (random for spawned processes).
+    faults : FaultSchedule or None
+        The radio faults the netsim applies (crashes are the coordinator's, through
+        :meth:`Team.crash` / :meth:`Team.restart`).
+    faults_path : str or None
+        The schedule's file, for netsim processes that load it themselves.
+    seed : int
+        Seed of the link model's random draws.
+    scenario_path : str or None
+        The scenario file, for agent and netsim processes that load it themselves.
+    """
+
+    world: TeamWorld
+    stages: int
+    mission: str | None = None
+    faults: FaultSchedule | None = None
+    faults_path: str | None = None
+    seed: int = 0
+    scenario_path: str | None = None
+
+
+class Team(Protocol):
+    """A mission's netsim and agents, however they run (see the module docstring).
+
+    Attributes
+    ----------
+    transport_name : str
+        The report's ``transport``: ``"memory"`` or ``"zenoh"``.
+    mission : str
+        The mission name (set by :meth:`start`).
+    key : bytes or None
+        The mission HMAC key the coordinator signs and verifies with (set by :meth:`start`).
+    """
+
+    transport_name: str
+    mission: str
+    key: bytes | None
+
+    def start(self, setup: TeamSetup) -> None:
+        """Bring up the netsim and one agent per UAV (or check that they are there)."""
+
+    def connect(self, handler: Handler) -> Transport:
+        """The coordinator's transport, delivering to ``handler``."""
+
+    def grace_s(self, budget_s: float) -> float:
+        """How long after a stage's deadline the coordinator waits for late commits."""
+
+    def await_ready(self, clock: StageClock, timeout_s: float) -> float:
+        """Wait until every agent has said Hello; returns the start-up time in seconds."""
+
+    def run(self, until: Callable[[], bool], timeout_s: float) -> bool:
+        """Deliver messages and timers until ``until()`` holds; False if ``timeout_s`` passed."""
+
+    def now(self) -> float:
+        """The team's clock (virtual in memory), seconds."""
+
+    def crash(self, agent: int) -> str | None:
+        """Kill ``agent``'s process; what happened, or ``None`` where the team cannot."""
+
+    def after_crashes(self) -> None:
+        """Called once after the crashes before a stage, before any restart."""
+
+    def restart(self, agent: int) -> str | None:
+        """Start ``agent`` again (it rejoins); what happened, or ``None`` where the team cannot."""
+
+    def finish(self) -> dict[str, Any]:
+        """The netsim's statistics, once the mission's last messages have settled."""
+
+    def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
+        """Per agent: the counters and refusals it reported (``rejected``, ``counters``)."""
+
+    def processes(self) -> dict[str, Any]:
+        """The report's ``processes``: pids and endpoint where there are processes."""
+
+    def close(self) -> None:
+        """Stop every part the team started; idempotent."""
