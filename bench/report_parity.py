@@ -37,15 +37,21 @@ SCENARIOS: list[tuple[str, str, bool, int | None]] = [
 DROP_KEYS = {"processes", "mission", "pid", "pids", "endpoint", "endpoints", "uptime", "time"}
 DROP_SUFFIXES = ("_s", "_ms")
 PID_RE = re.compile(r"\bpid \d+")
-# Spawned missions with faults: the agents' retransmission timers (1 % of the stage budget)
-# race the real scheduler, so the number of copies sent, and with it the loss fault's per-link
-# random draws, vary run to run; their message counts and protocol housekeeping are dropped.
-SPAWN_FAULT_DROP: set[str] = set()  # EXPLORE
+# Spawned (Zenoh) missions: copies are sent by timers racing the real scheduler (retransmits
+# every 1 % of the budget, an explicit ack when an answer is later than half that, docs/faults.md
+# "Reliability"), so message/byte counts and protocol housekeeping vary run to run even without
+# faults; under faults the per-link loss draws and range drops then vary too. Dropped there only
+# (dotted paths; a list's items share its path); the in-memory cases compare all of them.
+_COUNTS = [f"messages.{part}.{c}" for part in ("totals", "per_stage") for c in ("sent", "delivered", "bytes")]
+SPAWN_DROP = {"protocol", "messages_by_kind", *_COUNTS}
+SPAWN_FAULT_DROP = SPAWN_DROP | {f"messages.{part}.{c}" for part in ("totals", "per_stage")
+                                 for c in ("dropped_fault", "dropped_range")} | {
+    f"faults.effects.{c}" for c in ("dropped", "delayed", "duplicated")}
 CASE_TIMEOUT_S = 300.0
 
 
 def cases() -> list[tuple[str, list[str], set[str]]]:
-    """(name, CLI arguments, extra top-level keys to drop) of every case, in run order."""
+    """(name, CLI arguments, dotted paths to drop besides the global ones) of every case, in run order."""
     out: list[tuple[str, list[str], set[str]]] = []
     for prefix, path, lattice, spawn_stages in SCENARIOS:
         for alg in ALGORITHMS:
@@ -54,7 +60,7 @@ def cases() -> list[tuple[str, list[str], set[str]]]:
             out.append((f"{prefix}.memory.{alg}", ["mission", path, "--in-memory", "--algorithm", alg, "--json"], set()))
         stages = ["--stages", str(spawn_stages)] if spawn_stages else []
         for alg in ALGORITHMS:
-            out.append((f"{prefix}.spawn.{alg}", ["mission", path, *stages, "--algorithm", alg, "--json"], set()))
+            out.append((f"{prefix}.spawn.{alg}", ["mission", path, *stages, "--algorithm", alg, "--json"], SPAWN_DROP))
         if lattice:
             for alg in ALGORITHMS:
                 out.append((f"{prefix}.memory-faults.{alg}",
@@ -66,15 +72,11 @@ def cases() -> list[tuple[str, list[str], set[str]]]:
     return out
 
 
-def _dropped(dotted: str, drop: set[str]) -> bool:
-    return any(dotted.endswith("." + d) for d in drop)
-
-
 def normalise(value: Any, drop: set[str] = frozenset(), path: str = "") -> Any:
-    """Copy ``value`` without timing / identity keys (recursively) and the dotted ``drop`` paths."""
+    """Copy ``value`` without timing / identity keys (at any depth) and the dotted ``drop`` paths."""
     if isinstance(value, dict):
         return {k: normalise(v, drop, f"{path}.{k}" if path else k) for k, v in value.items()
-                if not (k in DROP_KEYS or k.endswith(DROP_SUFFIXES) or _dropped(f"{path}.{k}", drop))}
+                if not (k in DROP_KEYS or k.endswith(DROP_SUFFIXES) or (f"{path}.{k}" if path else k) in drop)}
     if isinstance(value, list):
         return [normalise(v, drop, path) for v in value]
     if isinstance(value, str):

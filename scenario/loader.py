@@ -16,11 +16,9 @@ The format is specified in ``docs/formats.md``. In short, a lattice scenario::
     [mission]
     stages = 20
 
-Top-level tables other than ``team``, ``lattice`` and ``mission`` are an error, except
-the reserved ones (:data:`RESERVED_TABLES`: the plane world, faults, agent and netsim
-settings of later issues), which are kept verbatim in :attr:`Scenario.tables` for the
-modules that own them. A scenario with a ``[plane]`` table is a plane-world scenario:
-only its top-level structure is checked here (``world == "plane"``).
+A scenario with a ``[plane]`` table is a plane-world scenario (``world == "plane"``) and has no
+other table; its keys are checked here and its world is built by :mod:`scenario.plane`. Any
+other top-level table, and any unknown key in any table, is an error naming it.
 """
 
 from __future__ import annotations
@@ -45,7 +43,7 @@ from .validate import Table
 
 __all__ = [
     "LATTICE_TABLES",
-    "RESERVED_TABLES",
+    "PLANE_TABLES",
     "MAX_PATHS",
     "MAX_CONTROLS",
     "check_lattice_size",
@@ -64,8 +62,8 @@ __all__ = [
 
 #: Tables a lattice scenario is made of.
 LATTICE_TABLES: tuple[str, ...] = ("team", "lattice", "mission")
-#: Tables reserved for later parts of the system; kept verbatim, not interpreted here.
-RESERVED_TABLES: tuple[str, ...] = ("plane", "faults", "agent", "netsim")
+#: Tables a plane scenario is made of.
+PLANE_TABLES: tuple[str, ...] = ("plane",)
 _TOP_KEYS: tuple[str, ...] = ("description",)
 #: Largest path set ``|U|**L`` accepted: beyond it one plan needs gigabytes.
 MAX_PATHS: int = 1_000_000
@@ -186,7 +184,7 @@ class Scenario:
         Set for a lattice scenario; ``None`` for a plane scenario (parsed by its world).
     description : str
     tables : Mapping
-        Every top-level table as parsed, reserved ones included (treat as read-only).
+        Every top-level table as parsed (treat as read-only).
     path : Path or None
         The file, when loaded from disk.
     """
@@ -377,21 +375,22 @@ def parse_scenario(
         outside the field, a field shorter than ``stages + lookahead`` rows.
     """
     top = Table(data, source)
-    known = (*LATTICE_TABLES, *RESERVED_TABLES)
+    world_tables = PLANE_TABLES if "plane" in data else LATTICE_TABLES
     for key, value in data.items():
         if key in _TOP_KEYS:
             continue
-        if key not in known or not isinstance(value, Mapping):
-            raise top.error(
-                key,
-                f"unknown top-level {'table' if isinstance(value, Mapping) else 'key'} "
-                f"(expected tables {', '.join(LATTICE_TABLES)}; reserved: {', '.join(RESERVED_TABLES)})",
-            )
+        if key not in world_tables or not isinstance(value, Mapping):
+            kind = "table" if isinstance(value, Mapping) else "key"
+            if "plane" in data and key in LATTICE_TABLES:
+                raise top.error(key, f"a plane scenario has only a [plane] table, not [{key}]")
+            raise top.error(key, f"unknown top-level {kind} (expected tables {', '.join(LATTICE_TABLES)}, "
+                                 f"or {', '.join(PLANE_TABLES)} alone)")
     description = top.string("description", "")
     tables = MappingProxyType(dict(data))
     if "plane" in data:
-        if "lattice" in data:
-            raise top.error("plane", "a scenario has either a [lattice] or a [plane] table, not both")
+        from .plane import check_plane_keys
+
+        check_plane_keys(data["plane"], source)
         return Scenario(source, "plane", None, None, None, description, tables)
     if stages is not None and (isinstance(stages, bool) or not isinstance(stages, int) or stages < 1):
         raise ScenarioError(f"must be a positive integer, got {stages!r}", source="command line", key="--stages")

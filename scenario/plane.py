@@ -16,7 +16,7 @@ from .errors import ScenarioError
 from .loader import Scenario
 from .validate import Table
 
-__all__ = ["EXPLICIT_KEYS", "SETTING_KEYS", "RANDOM_KEYS", "plane_world_from_table", "load_plane_world"]
+__all__ = ["EXPLICIT_KEYS", "SETTING_KEYS", "RANDOM_KEYS", "check_plane_keys", "plane_world_from_table", "load_plane_world"]
 
 #: Keys of an explicit ``[plane]`` world (besides :data:`SETTING_KEYS`).
 EXPLICIT_KEYS: tuple[str, ...] = ("area", "threats", "threat_radii", "targets", "starts", "goals")
@@ -58,6 +58,16 @@ def _world_error(exc: PlaneWorldError, source: str, keys: Mapping[str, str]) -> 
     if sep:
         return ScenarioError(rest, source=source, key=keys.get(name, f"plane.{name}"))
     return ScenarioError(str(exc), source=source, key="plane")
+
+
+def check_plane_keys(data: Any, source: str) -> None:
+    """Refuse a ``[plane]`` table that is not a table or has unknown keys (in it or in ``random``)."""
+    if not isinstance(data, Mapping):
+        raise ScenarioError("expected a table", source=source, key="plane")
+    top = Table(data, source, "plane")
+    top.reject_unknown((*EXPLICIT_KEYS, *SETTING_KEYS, "random"))
+    if isinstance(data.get("random"), Mapping):
+        top.table("random").reject_unknown(RANDOM_KEYS)
 
 
 def plane_world_from_table(data: Mapping[str, Any], source: str = "<plane>") -> PlaneWorld:

@@ -87,20 +87,29 @@ def test_random_field_table(tmp_path: Path) -> None:
     assert longer.shape[0] == 24 and np.array_equal(longer[:10], f.rows)
 
 
-def test_reserved_tables_are_kept(tmp_path: Path) -> None:
+@pytest.mark.parametrize("table, text", [
+    ("faults", '[faults]\nbogus = 1\n'),
+    ("agent", '[agent]\nwhatever = "x"\n'),
+    ("netsim", '[netsim]\nrange = 3\n'),
+])
+def test_tables_nobody_reads_are_refused(tmp_path: Path, table: str, text: str) -> None:
     p = lattice_scenario(tmp_path, np.zeros((10, 20)), positions=[3, 6])
-    text = p.read_text() + '\n[faults]\nschedule = "f.toml"\n\n[agent]\nperiod = 0.5\n'
-    p.write_text(text)
-    sc = load_scenario(p)
-    assert sc.tables["faults"] == {"schedule": "f.toml"}
-    assert sc.tables["agent"] == {"period": 0.5}
+    p.write_text(p.read_text() + "\n" + text)
+    with pytest.raises(ScenarioError, match=rf"{p.name}: {table}: unknown top-level table"):
+        load_scenario(p)
 
 
-def test_plane_scenario_is_recognised_not_interpreted(tmp_path: Path) -> None:
-    p = write(tmp_path, "p.toml", '[plane]\narea = [0, 10, 0, 10]\n[mission]\nstages = "whatever"\n')
+def test_plane_scenario_is_recognised_and_its_keys_checked(tmp_path: Path) -> None:
+    p = write(tmp_path, "p.toml", '[plane]\narea = [0, 10, 0, 10]\n')
     sc = load_scenario(p)
     assert sc.world == "plane" and sc.team is None and sc.lattice is None
     assert sc.tables["plane"]["area"] == [0, 10, 0, 10]
+    with pytest.raises(ScenarioError, match="mission: a plane scenario has only a \\[plane\\] table"):
+        load_scenario(write(tmp_path, "m.toml", '[plane]\narea = [0, 10, 0, 10]\n[mission]\nstages = 1\n'))
+    with pytest.raises(ScenarioError, match="plane.bogus"):
+        load_scenario(write(tmp_path, "b.toml", '[plane]\nbogus = 1\n'))
+    with pytest.raises(ScenarioError, match="plane.random.bogus"):
+        load_scenario(write(tmp_path, "r.toml", '[plane.random]\nseed = 1\nbogus = 1\n'))
 
 
 def test_builtin_example1_is_the_papers_setting() -> None:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from coordinator.mission.run import run_mission
+from coordinator.mission import MemoryTeam, run_mission
 from scenario import Scenario, load_scenario
 from coordinator.central.lattice import simulate
 
