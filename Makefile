@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench install clean
+.PHONY: demo test test-fast lint bench install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,8 +19,17 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/coopsearch demo
 
+# The whole suite: unit, in-memory missions and real processes over Zenoh.
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# No real processes: unit tests and in-memory missions.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "unit or memory"
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

@@ -11,6 +11,8 @@ from planners import LatticeSpec
 from planners.lattice import lattice_candidates
 from planners.myopic import best_myopic_paths
 
+pytestmark = pytest.mark.unit
+
 
 def _world(seed: int, stages: int = 30) -> tuple[LatticeWorld, LatticeSensor]:
     rng = np.random.default_rng(seed)

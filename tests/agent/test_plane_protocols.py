@@ -23,6 +23,7 @@ def _choice(world: PlaneWorld, plan: np.ndarray) -> int:
     return int(hits[0])
 
 
+@pytest.mark.memory
 @pytest.mark.parametrize("algorithm", ["optimal", "best-leader", "best-paths"])
 @pytest.mark.parametrize("seed", range(12))
 def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
@@ -58,7 +59,8 @@ def test_plane_protocols_equal_centralised(algorithm: str, seed: int) -> None:
         assert sum(v for k, v in kinds.items() if k in PLANNING_KINDS) == per_link * 2
 
 
-@pytest.mark.parametrize("transport", ["memory", "zenoh"])
+@pytest.mark.parametrize("transport", [pytest.param("memory", marks=pytest.mark.memory),
+                                       pytest.param("zenoh", marks=pytest.mark.processes)])
 def test_plane_mission_matches_centralised(transport: str) -> None:
     """`coopsearch mission PLANE.toml`: agents compute their own candidates; the choices match."""
     import os

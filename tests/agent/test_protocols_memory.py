@@ -12,6 +12,8 @@ import pytest
 from coordinator.mission.memory_team import run_lattice_memory_mission
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
+pytestmark = pytest.mark.memory
+
 MESSAGES_PER_LINK = {"optimal": 2, "best-paths": 2, "best-leader": 4}
 PLANNING_KINDS = {"chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart"}
 

@@ -62,6 +62,7 @@ def _best_by_enumeration(prob: dict) -> float:
     return best
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("seed", range(12))
 def test_plan_json_lattice_is_feasible_and_worth_its_return(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], seed: int
@@ -86,6 +87,7 @@ def test_plan_json_lattice_is_feasible_and_worth_its_return(
     assert values["best-leader"] <= best and values["best-paths"] <= best
 
 
+@pytest.mark.unit
 def test_plan_readable_table(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "plan", EXAMPLES / "problem.json", "--algorithm", "best-leader")
     assert code == 0 and err == ""
@@ -102,6 +104,7 @@ def _feasible_choice(prob: dict, choices: list[int]) -> bool:
     return True
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("metric", ["euclidean", "lateral"])
 def test_plan_json_candidates(tmp_path: Path, capsys: pytest.CaptureFixture[str], metric: str) -> None:
     rng = np.random.default_rng(7 if metric == "lateral" else 8)
@@ -134,6 +137,7 @@ def test_plan_json_candidates(tmp_path: Path, capsys: pytest.CaptureFixture[str]
             assert d["team_return"] == best
 
 
+@pytest.mark.unit
 def test_example_candidates_problem(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "plan", EXAMPLES / "candidates.json", "--json")
     assert code == 0 and json.loads(out)["team_return"] == 7.5
@@ -142,6 +146,7 @@ def test_example_candidates_problem(capsys: pytest.CaptureFixture[str]) -> None:
 # --- simulate ---------------------------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_simulate_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rows = grid_field(np.random.default_rng(5), 15, 20)
     p = lattice_scenario(tmp_path, rows, positions=[3, 6, 9], lookahead=3, stages=10)
@@ -165,17 +170,20 @@ def test_simulate_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert code == 0 and json.loads(out)["stages"] == 4
 
 
+@pytest.mark.unit
 def test_simulate_readable(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "simulate", EXAMPLES / "scenario.toml", "-a", "best-leader")
     assert code == 0 and err == ""
     assert "team return" in out and "positions after" in out
 
 
+@pytest.mark.unit
 def test_simulate_random_example(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "simulate", EXAMPLES / "random.toml", "--json")
     assert code == 0 and json.loads(out)["stages"] == 20
 
 
+@pytest.mark.processes
 def test_demo_runs(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "demo", "--central-only")
     assert code == 0 and err == ""
@@ -240,6 +248,7 @@ BAD_PROBLEMS = [
 ]
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("problem, key", BAD_PROBLEMS)
 def test_bad_problem_exits_2_naming_the_key(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], problem: dict, key: str
@@ -260,6 +269,7 @@ def test_bad_problem_exits_2_naming_the_key(
         ("", "line 1"),
     ],
 )
+@pytest.mark.unit
 def test_malformed_json_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, fragment: str) -> None:
     p = tmp_path / "bad.json"
     p.write_text(text)
@@ -287,6 +297,7 @@ def _scenario_dir(tmp_path: Path) -> Path:
         ("max_separation = 5", "", "team.max_separation: missing"),
     ],
 )
+@pytest.mark.unit
 def test_bad_scenario_exits_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], old: str, new: str, fragment: str
 ) -> None:
@@ -299,6 +310,7 @@ def test_bad_scenario_exits_2(
     assert fragment in _one_line_error(err)
 
 
+@pytest.mark.unit
 def test_bad_csv_exits_2_naming_the_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     p = _scenario_dir(tmp_path)
     csv = tmp_path / "field.csv"
@@ -326,12 +338,14 @@ def test_bad_csv_exits_2_naming_the_line(tmp_path: Path, capsys: pytest.CaptureF
         (["simulate", "missing.toml"], "missing.toml: cannot read"),
     ],
 )
+@pytest.mark.unit
 def test_bad_command_lines_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], fragment: str) -> None:
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
     assert fragment in _one_line_error(err)
 
 
+@pytest.mark.unit
 def test_plane_scenarios_dispatch_to_the_plane_world(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     exported = tmp_path / "exported.json"
     code, out, err = run(capsys, "simulate", EXAMPLES / "plane.toml", "--json", "--export-problem", exported)
@@ -350,6 +364,7 @@ def test_plane_scenarios_dispatch_to_the_plane_world(tmp_path: Path, capsys: pyt
     assert code == 2 and "--export-problem" in _one_line_error(err)
 
 
+@pytest.mark.unit
 def test_help_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "--help")
     assert code == 0 and "plan" in out and "simulate" in out and "demo" in out
@@ -358,6 +373,7 @@ def test_help_exits_0(capsys: pytest.CaptureFixture[str]) -> None:
 # --- infeasible, interrupted ----------------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_infeasible_plan_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     p = write_json(tmp_path, "inf.json", _with(controls=[1], positions=[7, 10]))
     code, out, err = run(capsys, "plan", p, "--json")
@@ -365,6 +381,7 @@ def test_infeasible_plan_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert _one_line_error(err).startswith("coopsearch: no feasible plan: optimal: ")
 
 
+@pytest.mark.unit
 def test_infeasible_mission_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # U = {1}: the team drifts right. Stage 1 has no 2-step plan but the fallback's
     # 1-step plan still moves it to (2, 5); at stage 2 even one step leaves the field.
@@ -373,6 +390,7 @@ def test_infeasible_mission_exits_3(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert code == 3 and "stage 2:" in _one_line_error(err)
 
 
+@pytest.mark.unit
 def test_ctrl_c_exits_130_without_traceback(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -393,6 +411,7 @@ class _Tty(io.StringIO):
         return True
 
 
+@pytest.mark.unit
 def test_progress_draws_only_on_a_tty() -> None:
     tty, pipe = _Tty(), io.StringIO()
     for stream in (tty, pipe):
@@ -407,6 +426,7 @@ def test_progress_draws_only_on_a_tty() -> None:
     assert off.getvalue() == ""
 
 
+@pytest.mark.unit
 def test_simulate_shows_progress_on_a_terminal_but_not_with_json(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -432,6 +452,7 @@ def _console_script() -> str:
     return found
 
 
+@pytest.mark.processes
 def test_console_script_subprocess(tmp_path: Path) -> None:
     exe = _console_script()
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}

@@ -8,6 +8,8 @@ import pytest
 from scenario.errors import ScenarioError
 from scenario.fields import QUANTUM, RandomField, parse_field_csv, random_field
 
+pytestmark = pytest.mark.unit
+
 
 def test_random_field_is_deterministic_per_seed() -> None:
     a = random_field(3, 30, 40)

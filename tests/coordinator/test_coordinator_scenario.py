@@ -12,6 +12,8 @@ from scenario.errors import ScenarioError
 from scenario.fields import random_field
 from scenario import builtin_scenarios, load_builtin_scenario, load_scenario
 
+pytestmark = pytest.mark.unit
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 

@@ -14,6 +14,8 @@ from scenario import load_scenario
 from coordinator.central.lattice import SIMULATION_KEYS, PlannedStage, simulate
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
 
+pytestmark = pytest.mark.unit
+
 ALGS = ("optimal", "best-leader", "best-paths")
 
 

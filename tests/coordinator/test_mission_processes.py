@@ -34,6 +34,8 @@ from coordinator.mission import MemoryTeam, run_mission
 from scenario import Scenario, load_scenario
 from coordinator.central.lattice import simulate
 
+pytestmark = pytest.mark.processes
+
 DATA = Path(__file__).resolve().parent / "data"
 COOPSEARCH = Path(sys.executable).with_name("coopsearch")
 TAG_VAR = "COOPSEARCH_TEST_TAG"

@@ -30,6 +30,8 @@ from planners.plane.candidates import team_candidates
 from planners.plane.returns import LENGTH_BASE
 from planners.plane.world import random_world
 
+pytestmark = pytest.mark.unit
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 #: Seeded paper-setting scenarios with a feasible plan (32: best leader != optimum).
 FEASIBLE_SEEDS = (32, 0, 14, 5)

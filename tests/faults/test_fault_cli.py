@@ -24,6 +24,8 @@ from coordinator.mission import registry
 from coordinator.cli.app import main
 from coordinator.cli.fault_commands import build_command, current_stage
 
+pytestmark = pytest.mark.processes
+
 # --------------------------------------------------------------------------- arguments
 
 

@@ -32,6 +32,8 @@ from coordinator.mission import Flight, MemoryTeam, run_lattice_memory_mission
 from netsim.faults import FaultSchedule, fault_from_dict
 from planners import LatticeSpec
 
+pytestmark = pytest.mark.memory
+
 BUDGET_S = 1.0
 MIN_TOTAL_STAGES = 5000
 

@@ -15,6 +15,8 @@ import pytest
 
 from _process_common import MissionRun, gaps_ok, lattice_files
 
+pytestmark = pytest.mark.processes
+
 STAGES = 8
 DEADLINE_S = 1.0
 

@@ -11,6 +11,8 @@ from netsim.errors import FaultError
 from netsim.faults import (BurstLoss, Crash, Delay, Duplicate, FaultSchedule, LinkDown, Loss,
                            Partition, Reorder, Window, fault_from_dict)
 
+pytestmark = pytest.mark.unit
+
 SCHEDULE = """
 [[fault]]
 kind = "link_down"

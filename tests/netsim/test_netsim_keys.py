@@ -7,6 +7,8 @@ import pytest
 from netsim import keys
 from netsim.errors import NetsimError
 
+pytestmark = pytest.mark.unit
+
 
 def test_layout():
     m = "mission-1"

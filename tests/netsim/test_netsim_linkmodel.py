@@ -14,6 +14,8 @@ from netsim.faults import (BurstLoss, Delay, Duplicate, FaultSchedule, LinkDown,
                            Partition, Reorder, Window)
 from netsim.linkmodel import COUNTERS, LinkModel
 
+pytestmark = pytest.mark.unit
+
 
 def lm(n=4, r=1.0, metric="lateral", faults=(), seed=0, positions=None):
     model = LinkModel(n, r, metric, FaultSchedule(tuple(faults)), seed)

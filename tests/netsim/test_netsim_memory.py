@@ -16,6 +16,8 @@ from netsim.linkmodel import LinkModel
 from netsim.memory import MemoryNetwork
 from netsim.transport import Node, Transport
 
+pytestmark = pytest.mark.memory
+
 MISSION = "mem"
 LAT = 1e-4
 

@@ -13,6 +13,8 @@ from _netsim_strategies import messages
 from netsim import messages as m
 from netsim.errors import MessageError, NetsimError
 
+pytestmark = pytest.mark.unit
+
 KEY = bytes(range(32))
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -22,6 +22,8 @@ from netsim.memory import MemoryNetwork
 from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
+pytestmark = pytest.mark.processes
+
 MISSION = "ztest"
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -33,6 +33,8 @@ from planners import (
 )
 from planners.candidates import CandidateSet
 
+pytestmark = pytest.mark.unit
+
 EXACT = ("optimal", "optimal-naive", "brute-force")
 HEURISTIC = ("best-leader", "best-paths")
 

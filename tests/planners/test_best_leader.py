@@ -13,6 +13,8 @@ from planners import CandidateSet, InfeasibleError, explicit_problem, lattice_pr
 from planners.best_leader import best_leader, best_leader_lattice, wave_totals
 from planners.chain_dp import chain_dp
 
+pytestmark = pytest.mark.unit
+
 
 def check_best_leader(ref, case) -> None:  # noqa: ANN001
     pos = np.asarray(case.positions)

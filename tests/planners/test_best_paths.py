@@ -19,6 +19,8 @@ from planners.best_leader import best_leader, best_leader_lattice
 from planners.best_paths import optimal_best_path, optimal_best_path_lattice, reduced_step
 from planners.chain_dp import chain_dp
 
+pytestmark = pytest.mark.unit
+
 
 def check_best_paths(ref, case) -> None:  # noqa: ANN001
     pos = np.asarray(case.positions)

@@ -14,6 +14,8 @@ from planners.best_paths import optimal_best_path
 from planners.candidates import pairs_from_samples, separation_ok
 from planners.chain_dp import brute_force, chain_dp, chain_dp_naive
 
+pytestmark = pytest.mark.unit
+
 A = np.array
 
 

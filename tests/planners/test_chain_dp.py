@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 from planners import InfeasibleError, LatticeSpec, PairSet, PlannerError, lattice_problem
 from planners.chain_dp import backtrack, brute_force, chain_dp, chain_dp_naive, first_argmax, forward_step
 
+pytestmark = pytest.mark.unit
+
 IMPLS = {"fast": chain_dp, "naive": chain_dp_naive, "brute": brute_force}
 
 

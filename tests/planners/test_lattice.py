@@ -16,6 +16,8 @@ from planners.lattice import (
     spacing_pairs,
 )
 
+pytestmark = pytest.mark.unit
+
 SPECS = [
     LatticeSpec((-2, -1, 0, 1, 2), 1, 1, 5),
     LatticeSpec((-2, -1, 0, 1, 2), 3, 1, 5),

@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 
 from planners.myopic import BestPaths, best_choice, best_constrained_paths, best_myopic_paths
 
+pytestmark = pytest.mark.unit
+
 
 def _path_of(ref, case, v: int, idx: int) -> tuple[int, ...]:  # noqa: ANN001
     return dict(ref.enumerate_paths(case.spec, case.positions[v]))[idx]

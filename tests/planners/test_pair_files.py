@@ -10,6 +10,8 @@ import pytest
 from planners import LatticeSpec, ProblemError
 from planners import lattice as lat
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(autouse=True)
 def _fresh_caches():

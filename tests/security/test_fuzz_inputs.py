@@ -34,6 +34,8 @@ from _security_harness import (AGENT_INBOUND_KINDS, KEY, MISSION, POSITIONS, SPE
                                FakeTransport, Team, hostile_message, make_agent, mutate_bytes,
                                total)
 
+pytestmark = pytest.mark.unit
+
 FUZZ = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 ALGORITHMS = ("optimal", "best-paths", "best-leader")

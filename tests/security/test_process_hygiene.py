@@ -27,6 +27,8 @@ from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
 from _security_procs import ROOT, HandMission, write_key
 
+pytestmark = pytest.mark.processes
+
 EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
 
 

@@ -44,6 +44,8 @@ from netsim.zenoh_transport import client_config, query_stats
 
 from _security_procs import ROOT, HandMission, Rogue, alive, write_key
 
+pytestmark = pytest.mark.processes
+
 EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
 STAGES = 8
 

@@ -38,6 +38,8 @@ from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
 from _security_procs import ROOT, write_key
 
+pytestmark = pytest.mark.processes
+
 DEPLOY = ROOT / "deploy" / "zenoh"
 MISSION = "auth"
 

@@ -14,6 +14,8 @@ from planners.plane.returns import LENGTH_BASE, decode_return
 from planners.plane.voronoi import voronoi_graph
 from planners.plane.world import PlaneWorld, random_world
 
+pytestmark = pytest.mark.unit
+
 SEEDS = list(range(24))
 RADIUS_SEEDS = list(range(100, 108))
 

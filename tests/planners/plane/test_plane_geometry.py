@@ -27,6 +27,8 @@ from planners.plane.voronoi import (
 )
 from planners.plane.world import PlaneWorld, random_world
 
+pytestmark = pytest.mark.unit
+
 
 def ref_dist(p, a, b):
     # distance via dense parameter sampling plus the end points: an upper bound that is

@@ -8,6 +8,9 @@ from matplotlib.path import Path as MplPath
 from coordinator.cli.plane_figure import footprint_path, plot_plane
 from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
+import pytest
+
+pytestmark = pytest.mark.unit
 
 
 def test_plot_plane_writes_png(tmp_path):

@@ -14,6 +14,8 @@ from planners.plane.returns import (
     max_targets,
 )
 
+pytestmark = pytest.mark.unit
+
 
 def test_constants():
     assert LENGTH_BASE == 2**34 and MAX_TEAM == 2**10

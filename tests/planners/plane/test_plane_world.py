@@ -9,6 +9,8 @@ import pytest
 
 from planners.plane.world import PlaneWorld, PlaneWorldError, random_world, world_from_mapping
 
+pytestmark = pytest.mark.unit
+
 
 def base() -> dict:
     return dict(

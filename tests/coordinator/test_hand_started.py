@@ -1,0 +1,113 @@
+"""Parts started by hand (``coopsearch netsim`` / ``coopsearch agent``), as a team spread over
+machines runs: the same report as a spawned mission, in both worlds, mission after mission."""
+
+from __future__ import annotations
+
+import os
+import select
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from coordinator.mission import HandStartedTeam, SpawnedTeam, run_mission
+from netsim.zenoh_transport import free_tcp_port
+from scenario import load_scenario
+
+pytestmark = pytest.mark.processes
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+MISSION = "handstart"
+KEY = "5f" * 32
+#: What must not differ between two flights of the same mission. Timings and pids aside, so do the
+#: acknowledgements: one is sent on its own only where the answer that implies it is slow.
+COMPARED = ("trajectory", "choices", "matches_centralised")
+
+
+def _coopsearch(*args: str) -> subprocess.Popen[str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "coordinator.cli", *args, "--watch-stdin"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=ROOT)
+
+
+def _stop(procs: list[subprocess.Popen[str]]) -> list[int]:
+    for p in procs:
+        if p.stdin is not None:
+            p.stdin.close()
+    return [p.wait(timeout=30) for p in procs]
+
+
+@contextmanager
+def _netsim(scenario: Path, key_file: Path) -> Iterator[str]:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    p = _coopsearch("netsim", str(scenario), "--listen", endpoint, "--mission", MISSION, "--key-file", str(key_file))
+    try:
+        ready, _, _ = select.select([p.stdout], [], [], 30)
+        line = p.stdout.readline() if ready else ""  # type: ignore[union-attr]
+        assert line.startswith("READY"), (line, p.stderr.read() if p.poll() is not None else "")  # type: ignore[union-attr]
+        yield endpoint
+    finally:
+        _stop([p])
+
+
+def _fly_by_hand(scenario: Path, endpoint: str, key_file: Path, algorithm: str, stages: int) -> dict[str, Any]:
+    n = load_scenario(scenario)
+    count = n.team.n_vehicles if n.team is not None else 3
+    agents = [_coopsearch("agent", "--id", str(i), "--connect", endpoint, "--mission", MISSION, "--key-file",
+                          str(key_file), str(scenario)) for i in range(count)]
+    try:
+        report = run_mission(n, algorithm, team=HandStartedTeam(endpoint, mission=MISSION, key_file=str(key_file)),
+                             stages=None if n.world == "plane" else stages, ready_timeout_s=60.0)
+    finally:
+        codes = _stop(agents)
+    assert all(c == 0 for c in codes), codes
+    return report.to_json()
+
+
+def _compared(report: dict[str, Any]) -> dict[str, Any]:
+    out = {k: report[k] for k in COMPARED if k in report}
+    totals = report["messages"]["totals"]
+    out["dropped"] = (totals["dropped_range"], totals["dropped_fault"])
+    out["kinds"] = {stage: {kind: n for kind, n in kinds.items() if kind != "ack"}
+                    for stage, kinds in report["messages_by_kind"]["per_stage"].items()}
+    return out
+
+
+@pytest.fixture
+def key_file(tmp_path: Path) -> Path:
+    path = tmp_path / "mission.key"
+    path.write_text(KEY + "\n")
+    path.chmod(0o600)
+    return path
+
+
+def test_a_netsim_reused_across_missions_reports_each_as_a_fresh_one(key_file: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three missions on one hand-started netsim: each reports exactly what a spawned mission
+    (a fresh netsim) does — no counts carried over, no positions of the mission before."""
+    scenario = EXAMPLES / "scenario.toml"
+    stages = 6
+    monkeypatch.setenv("COOPSEARCH_KEY", KEY)
+    fresh = run_mission(load_scenario(scenario), "best-leader", team=SpawnedTeam(), stages=stages,
+                        mission=MISSION).to_json()
+    assert fresh["messages"]["totals"]["dropped_range"] == 0
+    with _netsim(scenario, key_file) as endpoint:
+        for _ in range(3):
+            report = _fly_by_hand(scenario, endpoint, key_file, "best-leader", stages)
+            assert _compared(report) == _compared(fresh)
+
+
+def test_a_plane_team_starts_by_hand_and_reports_as_when_spawned(key_file: Path) -> None:
+    """``coopsearch netsim PLANE.toml`` takes the team from the plane world (Euclidean range)."""
+    scenario = EXAMPLES / "plane.toml"
+    fresh = run_mission(load_scenario(scenario), "optimal", team=SpawnedTeam(), mission=MISSION).to_json()
+    assert fresh["matches_centralised"] and fresh["messages"]["totals"]["dropped_range"] == 0
+    with _netsim(scenario, key_file) as endpoint:
+        report = _fly_by_hand(scenario, endpoint, key_file, "optimal", 1)
+    assert _compared(report) == _compared(fresh)
