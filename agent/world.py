@@ -21,7 +21,6 @@ from planners import CandidateSet, LatticeSpec, PairSet
 from planners.candidates import pairs_from_samples, separation_ok
 from planners.lattice import lattice_candidates, path_offsets, spacing_pairs
 from planners.myopic import BestPaths, best_constrained_paths, best_myopic_paths
-
 from scenario.world import hold, lattice_roll
 
 from .sensor import LatticeSensor
@@ -108,7 +107,7 @@ class LatticeWorld:
         # stages asked for are kept (see _remember).
         self._memo: dict[tuple[str, int, int], Any] = {}
         self.lookahead = spec.lookahead
-        self.path_shape = (spec.lookahead,)
+        self.path_shape: tuple[int, ...] = (spec.lookahead,)
 
     def to_paths(self, batch: np.ndarray) -> np.ndarray:
         b = np.asarray(batch, dtype=np.float64)

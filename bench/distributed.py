@@ -44,8 +44,6 @@ every section, and all timings are medians over stages, not best-of runs.
 
 from __future__ import annotations
 
-from bench import table
-
 import os
 import re
 import statistics
@@ -58,6 +56,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from bench import table
 
 __all__ = ["NAME", "TITLE", "GOALS", "run", "render"]
 

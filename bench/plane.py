@@ -28,13 +28,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planners import ALGORITHMS, ChainProblem, InfeasibleError as PlannerInfeasible, Plan, plan_candidates
+from coordinator.central.plane import plane_problem, simulate_plane
+from coordinator.cli.plane_figure import plot_plane
+from planners import ALGORITHMS, ChainProblem, InfeasibleError, Plan, plan_candidates
+from planners import InfeasibleError as PlannerInfeasible
 from planners.plane.candidates import VehicleCandidates, team_candidates
 from planners.plane.world import PlaneWorld, random_world
-
-from planners import InfeasibleError
-from coordinator.cli.plane_figure import plot_plane
-from coordinator.central.plane import plane_problem, simulate_plane
 
 __all__ = ["NAME", "TITLE", "SCENARIOS", "QUICK_SCENARIOS", "FIGURE_SEED", "run", "render"]
 

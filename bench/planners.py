@@ -34,8 +34,6 @@ out of the means.
 
 from __future__ import annotations
 
-from bench import table
-
 import math
 import statistics
 import time
@@ -44,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from bench import table
 from planners import FieldWindow, InfeasibleError, LatticeSpec, lattice_problem, plan_lattice
 from planners.chain_dp import chain_dp
 from planners.lattice import spacing_pairs

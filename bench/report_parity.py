@@ -9,7 +9,8 @@ file per case; ``compare`` then diffs two such snapshots.
 
 Cases run sequentially with cwd = --root (scenario paths are relative to it); one line per
 case (name, exit status, seconds) goes to stderr. A command that exits non-zero is recorded
-as its exit status and last stderr line instead of a report.
+as its exit status and last stderr line instead of a report. The demo's scenario is found in
+the old (coordinator/scenarios/) or new (scenario/builtin/) layout; args record the old path.
 """
 from __future__ import annotations
 
@@ -20,14 +21,17 @@ import re
 import subprocess
 import sys
 import time
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 ALGORITHMS = ("optimal", "best-leader", "best-paths")
 FAULTS = "examples/faults.toml"
+# `coopsearch demo`'s built-in scenario: where it lives in the old and in the new layout.
+DEMO_PATHS = ("coordinator/scenarios/example1.toml", "scenario/builtin/example1.toml")
 # (case prefix, scenario path, lattice?, --stages of spawned missions or None = the file's)
 SCENARIOS: list[tuple[str, str, bool, int | None]] = [
-    ("example1", "coordinator/scenarios/example1.toml", True, 8),  # `coopsearch demo`'s scenario
+    ("example1", DEMO_PATHS[0], True, 8),
     ("scenario", "examples/scenario.toml", True, None),
     ("random", "examples/random.toml", True, None),
     ("plane", "examples/plane.toml", False, None),
@@ -72,7 +76,7 @@ def cases() -> list[tuple[str, list[str], set[str]]]:
     return out
 
 
-def normalise(value: Any, drop: set[str] = frozenset(), path: str = "") -> Any:
+def normalise(value: Any, drop: Collection[str] = frozenset(), path: str = "") -> Any:
     """Copy ``value`` without timing / identity keys (at any depth) and the dotted ``drop`` paths."""
     if isinstance(value, dict):
         return {k: normalise(v, drop, f"{path}.{k}" if path else k) for k, v in value.items()
@@ -84,11 +88,13 @@ def normalise(value: Any, drop: set[str] = frozenset(), path: str = "") -> Any:
     return value
 
 
-def run_case(exe: str, root: Path, args: list[str], drop: set[str]) -> dict[str, Any]:
+def run_case(exe: str, root: Path, args: list[str], drop: Collection[str]) -> dict[str, Any]:
     """Run one case; the result names the arguments and holds the report or the failure."""
     result: dict[str, Any] = {"args": args}
+    demo = next((p for p in DEMO_PATHS if (root / p).is_file()), DEMO_PATHS[0])
     try:
-        proc = subprocess.run([exe, *args], cwd=root, capture_output=True, text=True, timeout=CASE_TIMEOUT_S)
+        proc = subprocess.run([exe, *(demo if a == DEMO_PATHS[0] else a for a in args)], cwd=root,
+                              capture_output=True, text=True, timeout=CASE_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         return {**result, "exit": "timeout"}
     result["exit"] = proc.returncode

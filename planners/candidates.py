@@ -20,6 +20,7 @@ joint plans of equal team return the chain DP returns the one whose index tuple
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -106,7 +107,7 @@ class PairSet:
     _t_cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def from_pairs(cls, pred: np.ndarray, succ: np.ndarray, n_pred: int, n_succ: int) -> "PairSet":
+    def from_pairs(cls, pred: np.ndarray, succ: np.ndarray, n_pred: int, n_succ: int) -> PairSet:
         """Build from unsorted pair lists ``(pred[q], succ[q])``."""
         pred = np.asarray(pred, dtype=np.int64)
         succ = np.asarray(succ, dtype=np.int64)
@@ -118,7 +119,7 @@ class PairSet:
         return cls(n_pred, n_succ, indptr, pred.astype(np.intp), succ.astype(np.intp))
 
     @classmethod
-    def from_matrix(cls, feasible: np.ndarray) -> "PairSet":
+    def from_matrix(cls, feasible: np.ndarray) -> PairSet:
         """Build from a dense boolean matrix ``feasible[i, j]`` (shape (K_a, K_b))."""
         # Column-major scan gives pairs sorted by successor, then predecessor.
         succ, pred = np.nonzero(feasible.T)
@@ -199,7 +200,7 @@ class ChainProblem:
         """Team size ``N``."""
         return len(self.vehicles)
 
-    def with_returns(self, returns: list[np.ndarray]) -> "ChainProblem":
+    def with_returns(self, returns: list[np.ndarray]) -> ChainProblem:
         """The same geometry with other returns (e.g. masked by contingencies)."""
         sets = tuple(
             CandidateSet(v.samples, np.asarray(r, dtype=np.float64), v.endpoints)
@@ -280,7 +281,7 @@ def explicit_problem(
     return ChainProblem(tuple(sets), links, float(lo), float(hi), metric)
 
 
-def team_return(problem: ChainProblem, choices: np.ndarray | list[int]) -> float:
+def team_return(problem: ChainProblem, choices: np.ndarray | Sequence[int]) -> float:
     """Team return of a joint choice, accumulated in chain order (the shared convention)."""
     total = 0.0
     for v, c in zip(problem.vehicles, choices, strict=True):

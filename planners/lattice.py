@@ -24,9 +24,9 @@ prefixes: cost proportional to the output) and cached (:func:`spacing_pairs`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import os
 from collections import OrderedDict
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np

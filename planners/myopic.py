@@ -14,8 +14,8 @@ endpoint, which is the smallest canonical path index (see :mod:`planners.lattice
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Literal
 

@@ -23,8 +23,17 @@ Formats: ``docs/formats.md`` and ``docs/plane.md``.
 """
 
 from .errors import ScenarioError
-from .loader import (Lattice, LatticeField, Mission, Scenario, Team, builtin_scenarios, load_builtin_scenario,
-                     load_scenario, parse_scenario)
+from .loader import (
+                     Lattice,
+                     LatticeField,
+                     Mission,
+                     Scenario,
+                     Team,
+                     builtin_scenarios,
+                     load_builtin_scenario,
+                     load_scenario,
+                     parse_scenario,
+)
 
 __all__ = [
     "ScenarioError",

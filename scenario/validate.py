@@ -148,14 +148,14 @@ class Table:
         """A list (of anything)."""
         return self._checked(name, default, lambda v: isinstance(v, list), "a list")  # type: ignore[arg-type]
 
-    def table(self, name: str, default: Any = MISSING) -> "Table":
+    def table(self, name: str, default: Any = MISSING) -> Table:
         """A sub-table as a :class:`Table` (``default`` is returned as is when absent)."""
         value = self._checked(name, default, lambda v: isinstance(v, Mapping), "a table")  # type: ignore[arg-type]
         if value is default and name not in self.data:
             return value
         return Table(value, self.source, self.key(name))
 
-    def item(self, name: str, index: int) -> "Table":
+    def item(self, name: str, index: int) -> Table:
         """Element ``index`` of the list ``name``, which must be a table."""
         value = self.data[name][index]
         key = f"{self.key(name)}[{index}]"

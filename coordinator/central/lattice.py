@@ -20,10 +20,8 @@ from typing import Any
 import numpy as np
 
 from planners import ALGORITHMS, InfeasibleError, Plan, PlannerError, plan_lattice_with_fallback
-
-
-from scenario.errors import ScenarioError
 from scenario import LatticeField, Scenario
+from scenario.errors import ScenarioError
 
 __all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns"]
 

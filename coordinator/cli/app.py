@@ -26,16 +26,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NoReturn
 
-from planners import ALGORITHMS
-
+from coordinator.central.lattice import SimulationResult, simulate
 from coordinator.cli import output
+from coordinator.cli.progress import Progress
 from coordinator.errors import CoordinatorError
-from planners import InfeasibleError
+from planners import ALGORITHMS, InfeasibleError
+from scenario import Scenario, load_builtin_scenario, load_scenario
 from scenario.errors import ScenarioError
 from scenario.problems import load_problem, solve
-from coordinator.cli.progress import Progress
-from scenario import Scenario, load_builtin_scenario, load_scenario
-from coordinator.central.lattice import SimulationResult, simulate
 
 __all__ = [
     "Command",
@@ -231,14 +229,17 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 def _demo_missions(scenario: Scenario, *, json_out: bool) -> dict:
     """Fly the demo scenario decentralised, one process per UAV, for each protocol."""
-    from coordinator.mission.run import PROTOCOL_ALGORITHMS, run_mission
+    from coordinator.mission import PROTOCOL_ALGORITHMS, StageRecord, run_mission
 
     out = {}
     stages = scenario.mission.stages if scenario.mission is not None else 1
     for alg in PROTOCOL_ALGORITHMS:
         bar = Progress(stages, label=f"mission {alg:<12}", enabled=None if not json_out else False)
+        def advance(rec: StageRecord, bar: Progress = bar) -> None:
+            bar.advance()
+
         try:
-            out[alg] = run_mission(scenario, alg, on_stage=lambda rec: bar.advance())
+            out[alg] = run_mission(scenario, alg, on_stage=advance)
         finally:
             bar.close()
     return out

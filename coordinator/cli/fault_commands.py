@@ -289,11 +289,10 @@ def _run_fault(args: argparse.Namespace) -> int:
         raise _bad("expected MISSION ACTION [VALUES] (or --list)", key="fault")
     request = build_command(args)
 
+    from coordinator.mission import registry
     from netsim.errors import FaultError, NetsimError
     from netsim.faults import fault_from_dict
     from netsim.messages import COORDINATOR, FaultCommand, encode
-
-    from coordinator.mission import registry
 
     entry = registry.lookup(args.mission)  # CoordinatorError (exit 1) if not running
     key = bytes.fromhex(entry["key"]) if entry.get("key") else None

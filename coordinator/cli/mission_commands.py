@@ -7,12 +7,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-
-from netsim.messages import PROTOCOL_ALGORITHMS
-
 from typing import TYPE_CHECKING
 
 from coordinator.cli.app import Command, add_json_argument, positive_int
+from netsim.messages import PROTOCOL_ALGORITHMS
 from scenario import ScenarioError, load_scenario
 
 if TYPE_CHECKING:

@@ -13,11 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from planners import Plan
-
-from scenario.problems import LatticeProblem, Problem
-from scenario import LatticeField, Scenario
 from coordinator.central.lattice import SimulationResult
+from planners import Plan
+from scenario import LatticeField, Scenario
+from scenario.problems import LatticeProblem, Problem
 
 __all__ = [
     "dumps",

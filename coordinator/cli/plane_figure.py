@@ -118,10 +118,10 @@ def plot_plane(
     pos = vg.positions
     if vg.edges.size:
         segs = np.stack([pos[vg.edges[:, 0]], pos[vg.edges[:, 1]]], axis=1)
-        ax.add_collection(LineCollection(segs[~vg.blocked], colors="0.7", linewidths=0.6, zorder=1))
+        ax.add_collection(LineCollection(list(segs[~vg.blocked]), colors="0.7", linewidths=0.6, zorder=1))
         if np.any(vg.blocked):
             ax.add_collection(
-                LineCollection(segs[vg.blocked], colors="0.8", linewidths=0.5, linestyles=":", zorder=1)
+                LineCollection(list(segs[vg.blocked]), colors="0.8", linewidths=0.5, linestyles=":", zorder=1)
             )
     for n, cand in enumerate(candidates):
         colour = _COLOURS[n % len(_COLOURS)]

@@ -10,9 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
-
 from coordinator.mission.stage_clock import StageRecord
+from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
 
 __all__ = ["violations", "segments", "plan_differences", "stage_cause"]
 
@@ -106,7 +105,9 @@ def plan_differences(
             step = np.asarray(reference[k + 1])
         else:
             try:
-                step = plan_lattice_with_fallback(spec, field.window(k, spec.lookahead), traj[k], algorithm).paths[:, 0]
+                paths = plan_lattice_with_fallback(spec, field.window(k, spec.lookahead), traj[k], algorithm).paths
+                assert paths is not None  # a lattice plan has its paths
+                step = paths[:, 0]
             except (InfeasibleError, ValueError) as exc:
                 out.append({"stage": k, "agents": [], "why": f"centralised planner: {exc}"})
                 continue

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from coordinator.errors import CoordinatorError
 from netsim.faults import FaultSchedule
 
 from .crashes import CrashPlan
-from coordinator.errors import CoordinatorError
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 

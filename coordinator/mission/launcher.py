@@ -133,7 +133,7 @@ class Processes:
                 c.proc.kill()
                 c.proc.wait(timeout=2.0)
 
-    def __enter__(self) -> "Processes":
+    def __enter__(self) -> Processes:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -19,11 +19,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from coordinator.errors import CoordinatorError
 from netsim.errors import NetsimError
 from netsim.messages import load_key
 from netsim.transport import Handler, Node, Transport
-
-from coordinator.errors import CoordinatorError
 
 from . import registry
 from .launcher import Child, LaunchError, Processes
@@ -55,6 +54,7 @@ class ZenohTeam:
         self.endpoint = ""
         self.n = 0
         self._transport: Any = None
+        self._t0 = time.monotonic()
         self._registered = False
 
     def start(self, setup: TeamSetup) -> None:

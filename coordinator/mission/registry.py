@@ -14,9 +14,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from netsim.keys import validate_mission
-
 from coordinator.errors import CoordinatorError
+from netsim.keys import validate_mission
 
 __all__ = ["runtime_dir", "register", "unregister", "lookup", "running"]
 

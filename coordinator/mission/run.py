@@ -19,7 +19,7 @@ from netsim.faults import FaultSchedule
 from netsim.messages import PROTOCOL_ALGORITHMS
 from planners import InfeasibleError
 from scenario import Scenario, ScenarioError
-from scenario.world import LatticeTeam, PlaneTeam, TeamWorld, WorldKind, team_world
+from scenario.world import LatticeTeam, PlaneTeam, WorldKind, team_world
 
 from .flight import Flight, fly
 from .plane_report import PlaneMissionReport, choice_of

@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from netsim.errors import MessageError
-from netsim.messages import (COORDINATOR, Commit, Hello, Rejoin, Shutdown, StagePositions, StageStart, decode,
-                             encode)
-from netsim.transport import Transport
+from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StagePositions, StageStart, decode, encode
+from netsim.transport import Timer, Transport
 from scenario.world import TeamWorld
 
 __all__ = ["StageRecord", "StageClock"]
@@ -133,7 +132,7 @@ class StageClock:
         self.transport: Transport | None = None
         self.done = False
         self.current: StageRecord | None = None
-        self._timer = None
+        self._timer: Timer | None = None
         self._dim = dim
         self.before_stage = before_stage
         self.started = False
@@ -143,7 +142,7 @@ class StageClock:
         self.agent_rejected: dict[int, dict[str, int]] = {}
         self.awaiting: set[int] = set()
         self.await_timeout_s = 60.0
-        self._await_timer = None
+        self._await_timer: Timer | None = None
         self._prepared: int | None = None
         self._events: list[str] = []
 

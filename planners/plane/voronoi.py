@@ -343,9 +343,9 @@ def _attach(
     b = np.array([g.nodes[v]["pos"] for v in nb], dtype=np.float64)
     clear = segment_clear(a, b, world.threats, world.threat_radii)
     length, exposure, cost = _edge_attributes(a, b, world, samples)
-    for e, v in enumerate(nb):
+    for e, node in enumerate(nb):
         if clear[e]:
-            g.add_edge(label, v, length=float(length[e]), exposure=float(exposure[e]),
+            g.add_edge(label, node, length=float(length[e]), exposure=float(exposure[e]),
                        cost=float(cost[e]), boundary=False)
 
 

@@ -137,8 +137,8 @@ class PlaneWorld:
     threats: npt.NDArray[np.float64]
     targets: npt.NDArray[np.float64]
     starts: npt.NDArray[np.float64]
-    threat_radii: npt.NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
-    goals: npt.NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
+    threat_radii: npt.NDArray[np.float64] = field(default=None)  # type: ignore[arg-type]
+    goals: npt.NDArray[np.float64] = field(default=None)  # type: ignore[arg-type]
     sensor_width: float = 1.0
     min_separation: float = 0.2
     max_separation: float = 2.0
@@ -155,7 +155,8 @@ class PlaneWorld:
             raise _fail("area", "expected (x_min, x_max, y_min, y_max)") from None
         if len(raw) != 4:
             raise _fail("area", f"expected 4 numbers (x_min, x_max, y_min, y_max), got {len(raw)}")
-        area = tuple(_number("area", v) for v in raw)
+        x_lo, x_hi, y_lo, y_hi = (_number("area", v) for v in raw)
+        area = (x_lo, x_hi, y_lo, y_hi)
         if not (area[0] < area[1] and area[2] < area[3]):
             raise _fail("area", f"need x_min < x_max and y_min < y_max, got {area}")
         put(self, "area", area)

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation, write, write_json
 
 import coordinator.cli.app as cli
-from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation, write, write_json
 from coordinator.cli.app import DEMO_ALGORITHMS, main
 from coordinator.cli.progress import Progress
 

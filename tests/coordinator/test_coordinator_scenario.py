@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _coordinator_checks import lattice_scenario, write, write_csv
+
+from scenario import builtin_scenarios, load_builtin_scenario, load_scenario
 from scenario.errors import ScenarioError
 from scenario.fields import random_field
-from scenario import builtin_scenarios, load_builtin_scenario, load_scenario
 
 pytestmark = pytest.mark.unit
 

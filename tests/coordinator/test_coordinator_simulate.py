@@ -6,13 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation
-from planners import InfeasibleError
-from scenario.errors import ScenarioError
-from scenario import load_scenario
+
 from coordinator.central.lattice import SIMULATION_KEYS, PlannedStage, simulate
-from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
+from planners import FieldWindow, InfeasibleError, LatticeSpec, plan_lattice_with_fallback
+from scenario import load_scenario
+from scenario.errors import ScenarioError
 
 pytestmark = pytest.mark.unit
 

@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from coordinator.central.lattice import simulate
 from coordinator.mission import MemoryTeam, run_mission
 from scenario import Scenario, load_scenario
-from coordinator.central.lattice import simulate
 
 pytestmark = pytest.mark.processes
 

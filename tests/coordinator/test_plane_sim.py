@@ -17,18 +17,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planners import InfeasibleError
-
-from scenario.errors import ScenarioError
 from coordinator.central.plane import export_problem, format_plane, simulate_plane, write_problem
-from scenario.plane import load_plane_world, plane_world_from_table
-from scenario.problems import load_problem, parse_problem, solve
-from scenario import load_scenario
-from planners import CandidateSet, InfeasibleError as PlannerInfeasible, explicit_problem, plan_candidates
+from planners import CandidateSet, InfeasibleError, explicit_problem, plan_candidates
+from planners import InfeasibleError as PlannerInfeasible
 from planners.chain_dp import brute_force, chain_dp
 from planners.plane.candidates import team_candidates
 from planners.plane.returns import LENGTH_BASE
 from planners.plane.world import random_world
+from scenario import load_scenario
+from scenario.errors import ScenarioError
+from scenario.plane import load_plane_world, plane_world_from_table
+from scenario.problems import load_problem, parse_problem, solve
 
 pytestmark = pytest.mark.unit
 

@@ -25,6 +25,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings, strategies as st
 
 from coordinator.mission.stage_clock import StageClock
+from scenario.world import LatticeTeam
 from netsim import messages as m
 from netsim.errors import MessageError
 from netsim.linkmodel import LinkModel
@@ -409,9 +410,8 @@ def test_netsim_on_stage_never_raises(payloads: list) -> None:
 
 def _clock() -> tuple[StageClock, FakeTransport]:
     n = len(POSITIONS)
-    clock = StageClock(mission=MISSION, n_agents=n, stages=3,
-                       initial=np.array(POSITIONS, dtype=float)[:, None],
-                       lookahead=SPEC.lookahead, budget_s=1.0, grace_s=0.5, key=KEY)
+    world = LatticeTeam.of(SPEC, np.zeros((3 + SPEC.lookahead + 1, 40)), 0, np.array(POSITIONS), stages=3)
+    clock = StageClock(mission=MISSION, stages=3, world=world, budget_s=1.0, grace_s=0.5, key=KEY)
     tr = FakeTransport(MISSION, Node.coordinator())
     clock.bind(tr)
     clock.start()

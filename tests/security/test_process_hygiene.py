@@ -29,7 +29,7 @@ from _security_procs import ROOT, HandMission, write_key
 
 pytestmark = pytest.mark.processes
 
-EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
+EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 
 
 def test_relay_exits_0_on_sigterm_with_watch_stdin() -> None:

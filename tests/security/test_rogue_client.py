@@ -46,7 +46,7 @@ from _security_procs import ROOT, HandMission, Rogue, alive, write_key
 
 pytestmark = pytest.mark.processes
 
-EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
+EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 STAGES = 8
 
 
