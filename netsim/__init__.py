@@ -1,10 +1,11 @@
 """netsim: the radio layer of coopsearch.
 
 Wire messages (:mod:`netsim.messages`), the Zenoh key layout (:mod:`netsim.keys`), the pure radio
-model (:mod:`netsim.linkmodel`, :mod:`netsim.faults`), the transport seam
-(:mod:`netsim.transport`) with an in-memory discrete-event implementation
-(:mod:`netsim.memory`) and a Zenoh one (:mod:`netsim.zenoh_transport`), and the netsim process
-(``python -m netsim.relay``, :mod:`netsim.relay`).
+model (:mod:`netsim.linkmodel`, :mod:`netsim.faults`), what the netsim does with traffic
+(:mod:`netsim.core`), the transport seam (:mod:`netsim.transport`) with an in-memory
+discrete-event implementation (:mod:`netsim.memory`) and a Zenoh one
+(:mod:`netsim.zenoh_transport`), and the netsim process (``python -m netsim.relay``,
+:mod:`netsim.relay`).
 
 The Zenoh-dependent modules are imported lazily, so that pure users (planners, tests on the
 memory network) do not load the Zenoh runtime.
@@ -15,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from . import keys
+from .core import NetsimCore
 from .errors import FaultError, MessageError, NetsimError, TransportError
 from .faults import (FAULT_KINDS, BurstLoss, Crash, Delay, Duplicate, Fault, FaultSchedule,
                      LinkDown, Loss, Partition, Reorder, Window, fault_from_dict)
@@ -25,8 +27,7 @@ from .messages import (BROADCAST, COORDINATOR, MAX_MESSAGE_BYTES, MESSAGE_KINDS,
                        Header, Hello, LeaderSums, LeaderSweep, Message, Restart, Shutdown,
                        StageStart,
                        Telemetry, decode, encode, load_key, peek_header, register, sign, verify)
-from .transport import (PUBLISHES, RECEIVES, Handler, NetsimCore, Node, PeerHandler, Timer,
-                        Transport)
+from .transport import PUBLISHES, RECEIVES, Handler, Node, PeerHandler, Timer, Transport
 
 __all__ = [
     # errors

@@ -2,7 +2,7 @@
 
 It models the Zenoh deployment hop for hop: every publication takes ``latency`` seconds to reach
 the router (where the netsim sits) and ``latency`` more to reach each subscriber; radio messages
-are routed by the same :class:`~netsim.transport.NetsimCore` and
+are routed by the same :class:`~netsim.core.NetsimCore` and
 :class:`~netsim.linkmodel.LinkModel` as in the relay, so range, faults, delays and counters are
 identical. Fault delays add to the second hop.
 
@@ -35,11 +35,12 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import TransportError
+from .core import NetsimCore
 from .faults import FaultSchedule
 from .keys import validate_mission
 from .linkmodel import LinkModel
-from .transport import (RECEIVES, Handler, Node, NetsimCore, PeerHandler, check_delay,
-                        check_publish, check_radio)
+from .transport import (RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish,
+                        check_radio)
 
 __all__ = ["MemoryNetwork", "MemoryTransport", "MemoryTimer"]
 

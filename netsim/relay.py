@@ -10,7 +10,7 @@ One session in ``mode: router`` both hosts the router (agents and the coordinato
 as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*``,
 ``control/commit/*`` (a commit says where its UAV will be), ``netsim/stage`` and
 ``netsim/fault``, routes each radio message through the
-:class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.transport.NetsimCore`) and republishes
+:class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.core.NetsimCore`) and republishes
 it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
 (each sample is routed on the Zenoh callback thread that received it, under one lock; a
 worker thread only releases the copies a delay fault holds back, from a heap). It answers
@@ -43,12 +43,12 @@ from typing import Any, Sequence
 import zenoh
 
 from . import keys
+from .core import NetsimCore
 from .errors import NetsimError
 from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
 from .messages import load_key, seal_stats
 from .stdin_watch import watch_stdin
-from .transport import NetsimCore
 from .zenoh_transport import open_session, router_config, use_mission_runtime
 
 __all__ = ["Relay", "main"]

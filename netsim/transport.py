@@ -1,4 +1,4 @@
-"""The transport seam, and the netsim logic both implementations share.
+"""The transport seam: how protocol runners reach the network, whatever carries it.
 
 A protocol runner (in ``agent/`` or ``coordinator/``) talks to the world only through a
 :class:`Transport`. Two implementations exist: :class:`netsim.memory.MemoryTransport` (virtual
@@ -31,23 +31,18 @@ coordinator   ``commit``, ``hello``         ``stage``, ``fault``, ``clock``
 of the plan is where that UAV will be next stage (so a commit needs no telemetry beside it).
 
 Payloads are encoded :mod:`netsim.messages`; the transport peeks at radio headers (sender and
-recipient must match) but never decodes bodies: validation is the receiver's job.
+recipient must match) but never decodes bodies: validation is the receiver's job. What the
+netsim does with the traffic is :class:`netsim.core.NetsimCore`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Callable, Protocol, runtime_checkable
 
-import numpy as np
-
-from .errors import FaultError, MessageError, NetsimError, TransportError
-from .faults import fault_from_dict
-from .linkmodel import LinkModel
-from .messages import (BROADCAST, COORDINATOR, Commit, FaultCommand, Header, Message, StagePositions, Telemetry, decode,
-                       peek_header, verify)
+from .errors import MessageError, TransportError
+from .messages import Header, peek_header
 
 __all__ = [
     "Handler",
@@ -60,7 +55,6 @@ __all__ = [
     "check_radio",
     "check_publish",
     "check_delay",
-    "NetsimCore",
 ]
 
 Handler = Callable[[str, bytes], None]
@@ -161,257 +155,6 @@ def check_publish(node: Node, channel: str) -> None:
     if channel not in PUBLISHES[node.role]:
         raise TransportError(f"{node.role} cannot publish on {channel!r} "
                              f"(allowed: {', '.join(PUBLISHES[node.role])})")
-
-
-class NetsimCore:
-    """What the netsim does with traffic, independent of how it arrives (sans-I/O).
-
-    Used by the relay process and by the memory network, so that both route, count and reject
-    identically. Times passed in are the caller's clock; mission time (for fault windows) counts
-    from the first stage start (:meth:`on_stage`).
-
-    Positions come from three sources: each stage's start says where every UAV is (the
-    coordinator's :class:`~netsim.messages.StagePositions`), an agent's commit says where it
-    will be in the next stage as soon as it commits, for the early link probes (see
-    :meth:`_early`), and telemetry where an agent is when it starts or rejoins.
-
-    Parameters
-    ----------
-    mission : str
-        Mission name; messages of other missions are rejected.
-    link : LinkModel
-        The radio.
-    key : bytes, optional
-        Mission HMAC key; if given, unauthenticated radio, telemetry, stage and fault traffic is
-        rejected (reason ``"mac"``).
-    """
-
-    def __init__(self, mission: str, link: LinkModel, key: bytes | None = None) -> None:
-        self.mission = mission
-        self.link = link
-        self.key = key
-        self.t0: float | None = None
-        self.rejected: dict[str, int] = {}
-        self.commands: list[dict[str, Any]] = []
-        # Radio messages accepted for routing, by stage and kind (protocol accounting).
-        self.kinds: dict[int, dict[str, int]] = {}
-        #: Latest stage started (StagePositions seen), -1 before the first.
-        self.stage_clock = -1
-        # Messages of the next stage sent before an end's position for it is known (see
-        # on_radio), and copies released since the caller last took them.
-        self._held: list[tuple[int, int, int, bytes]] = []
-        self._released: list[tuple[float, int, bytes]] = []
-
-    def _reject(self, reason: str) -> None:
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-
-    def mission_time(self, t: float) -> float:
-        """Seconds since mission start (0 before the first StageStart)."""
-        return 0.0 if self.t0 is None else max(0.0, t - self.t0)
-
-    def on_radio(self, tx_sender: int, payload: bytes, t: float) -> list[tuple[float, int]]:
-        """Route one message published on ``radio/tx/<tx_sender>`` at time ``t``.
-
-        Returns
-        -------
-        list of (delay, dst)
-            One entry per copy to deliver (extra delay in seconds, recipient agent).
-        """
-        try:
-            h = peek_header(payload)
-        except MessageError as exc:
-            self._reject(exc.reason)
-            return []
-        if self.key is not None and not verify(payload, self.key):
-            self._reject("mac")
-            return []
-        if h.mission != self.mission:
-            self._reject("mission")
-            return []
-        n = self.link.n_agents
-        if h.sender != tx_sender or not 0 <= tx_sender < n:
-            self._reject("sender_mismatch")
-            return []
-        if h.recipient == BROADCAST:
-            dsts = [d for d in range(n) if d != tx_sender]
-        elif 0 <= h.recipient < n and h.recipient != tx_sender:
-            dsts = [h.recipient]
-        else:
-            self._reject("recipient")
-            return []
-        per = self.kinds.setdefault(h.stage, {})
-        per[h.kind] = per.get(h.kind, 0) + len(dsts)
-        now = self.mission_time(t)
-        out = []
-        for dst in dsts:
-            if self._early(tx_sender, dst, h.stage) and len(self._held) < self.max_held:
-                self._held.append((h.stage, tx_sender, dst, payload))
-                continue
-            for d in self.link.route(tx_sender, dst, h.stage, now, len(payload)).delays:
-                out.append((d, dst))
-        return out
-
-    @property
-    def max_held(self) -> int:
-        """Early messages held at most (beyond, they are routed at once)."""
-        return 8 * self.link.n_agents + 256
-
-    def _early(self, src: int, dst: int, stage: int) -> bool:
-        """Whether a message of ``stage`` must wait: it belongs to a stage not started yet,
-        and an end's position for that stage is not known yet.
-
-        Agents probe the next stage's links as soon as they commit (see
-        :mod:`agent.protocol`), when a neighbour may not have committed, so its position
-        for that stage is still unknown. The radio range of a message is that of *its*
-        stage, so it waits for the position (the neighbour's commit) or the stage's
-        start (which brings every position), whichever comes first.
-
-        The netsim may see a stage start later than the agents see theirs (the router hands
-        it samples of different links in no causal order), so a message up to *two* stages
-        beyond the latest start it has seen is such a message too: agents run stage k on its
-        start and probe k + 1 on committing it, possibly before the netsim has seen k start.
-        Anything further ahead is no agent's and is routed at once.
-        """
-        if self.stage_clock < 0 or not self.stage_clock < stage <= self.stage_clock + 2:
-            return False
-        a, b = self.link.latest_stage(src), self.link.latest_stage(dst)
-        return a is None or b is None or a < stage or b < stage
-
-    def _dimensions(self) -> set[int]:
-        """Lengths of the positions known (one, once any is: a mismatch is refused)."""
-        return {len(p) for i in range(self.link.n_agents) if (p := self.link.position(i)) is not None}
-
-    def _release(self, t: float) -> None:
-        if not self._held:
-            return
-        now = self.mission_time(t)
-        keep = []
-        for entry in self._held:
-            stage, src, dst, payload = entry
-            if self._early(src, dst, stage):
-                keep.append(entry)
-                continue
-            for d in self.link.route(src, dst, stage, now, len(payload)).delays:
-                self._released.append((d, dst, payload))
-        self._held = keep
-
-    def take_released(self) -> list[tuple[float, int, bytes]]:
-        """Copies of held messages that became routable, as ``(delay, dst, payload)``:
-        call after :meth:`on_telemetry` and :meth:`on_stage` and deliver them."""
-        out, self._released = self._released, []
-        return out
-
-    def _decoded(self, payload: bytes) -> Message | None:
-        """``payload`` decoded and verified, or None (counted) if it is not."""
-        try:
-            return decode(payload, self.key)
-        except MessageError as exc:
-            self._reject(exc.reason)
-            return None
-
-    def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Telemetry | None:
-        """Record the position in a telemetry message from ``telemetry/<tx_agent>`` (at
-        time ``t``); held messages it makes routable go to :meth:`take_released`."""
-        return self._learn_position(tx_agent, payload, t, Telemetry, "telemetry",
-                                    lambda msg: (msg.position, msg.stage))
-
-    def on_commit(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Commit | None:
-        """Learn from agent ``tx_agent``'s :class:`~netsim.messages.Commit` (on
-        ``control/commit/<tx_agent>``, at time ``t``) where it will be in the next stage: row 0
-        of the plan. An agent's commit is its telemetry (one message instead of two on the
-        stage's critical path); held messages it makes routable go to :meth:`take_released`."""
-        return self._learn_position(tx_agent, payload, t, Commit, "commit",
-                                    lambda msg: (msg.plan[0], msg.stage + 1))
-
-    def _learn_position(self, tx_agent: int, payload: bytes, t: float, kind: type, reason: str,
-                        where: Callable[[Any], tuple[np.ndarray, int]]) -> Any:
-        """Record the position ``where(msg)`` says (position, stage) of a ``kind`` message that
-        agent ``tx_agent`` sent in this mission, and release what it makes routable; refusals
-        count as ``reason`` (``<reason>_dimension`` for a position of another dimension)."""
-        msg = self._decoded(payload)
-        if msg is None:
-            return None
-        if not isinstance(msg, kind) or msg.mission != self.mission \
-                or msg.sender != tx_agent or not 0 <= tx_agent < self.link.n_agents:
-            self._reject(reason)
-            return None
-        position, stage = where(msg)
-        dims = self._dimensions()
-        if dims and position.shape[0] not in dims:
-            self._reject(f"{reason}_dimension")
-            return None
-        try:
-            self.link.set_position(tx_agent, position, stage)
-        except NetsimError:
-            self._reject(reason)
-            return None
-        self._release(t)
-        return msg
-
-    def on_stage(self, payload: bytes, t: float) -> StagePositions | None:
-        """A stage starts (the coordinator's :class:`StagePositions` on ``netsim/stage``, at
-        time ``t``): record every UAV's position for it, start the mission clock, and release
-        the held messages of the stage (see :meth:`take_released`)."""
-        msg = self._decoded(payload)
-        if msg is None:
-            return None
-        n = self.link.n_agents
-        if not isinstance(msg, StagePositions) or msg.mission != self.mission or msg.sender != COORDINATOR \
-                or msg.positions.shape[0] != n:
-            self._reject("stage_positions")
-            return None
-        dims = self._dimensions()
-        if dims and msg.positions.shape[1] not in dims:
-            self._reject("stage_positions")
-            return None
-        for i in range(n):
-            self.link.set_position(i, msg.positions[i], msg.stage)
-        if self.t0 is None:
-            self.t0 = t
-        self.link.tick(msg.stage, self.mission_time(t))
-        self.stage_clock = max(self.stage_clock, msg.stage)
-        self._release(t)  # the stage has begun: route with its positions
-        return msg
-
-    def on_fault(self, payload: bytes, t: float) -> str | None:
-        """Apply a live :class:`FaultCommand`; returns an error text if it was refused."""
-        err = None
-        try:
-            msg = decode(payload, self.key)
-            if not isinstance(msg, FaultCommand) or msg.mission != self.mission:
-                raise MessageError("not a fault command of this mission")
-            now = self.mission_time(t)
-            if msg.action == "add":
-                try:
-                    spec = json.loads(msg.argument)
-                except ValueError as exc:
-                    raise FaultError(f"fault command: not JSON: {exc}") from exc
-                fault = fault_from_dict(spec, "fault", self.link.n_agents)
-                self.link.add_fault(fault, now=now)
-            else:
-                self.link.clear_faults(msg.argument, now=now)
-            self.commands.append({"action": msg.action, "argument": msg.argument,
-                                  "time": now})
-        except (MessageError, FaultError, NetsimError) as exc:
-            err = str(exc)
-            self._reject("fault_command")
-            self.commands.append({"error": err, "time": self.mission_time(t)})
-        return err
-
-    def stats(self) -> dict[str, Any]:
-        """The link model's statistics plus ``mission``, ``rejected`` and ``commands``."""
-        s = self.link.stats()
-        s["mission"] = self.mission
-        s["rejected"] = dict(sorted(self.rejected.items()))
-        s["commands"] = list(self.commands)
-        totals: dict[str, int] = {}
-        for per in self.kinds.values():
-            for kind, n in per.items():
-                totals[kind] = totals.get(kind, 0) + n
-        s["kinds"] = {"totals": dict(sorted(totals.items())),
-                      "per_stage": {str(k): dict(sorted(v.items())) for k, v in sorted(self.kinds.items())}}
-        s["authenticated"] = self.key is not None
-        return s
 
 
 def check_delay(delay: float) -> float:

@@ -368,7 +368,7 @@ def test_reported_counts_equal_link_model_decisions_under_random_faults(faults, 
 
 
 def _core(n: int = 2, comm_range: float = 2.0):
-    from netsim.transport import NetsimCore
+    from netsim.core import NetsimCore
     return NetsimCore(MISSION, LinkModel(n, comm_range, "lateral"))
 
 

@@ -28,7 +28,8 @@ from coordinator.stage_clock import StageClock
 from netsim import messages as m
 from netsim.errors import MessageError
 from netsim.linkmodel import LinkModel
-from netsim.transport import NetsimCore, Node
+from netsim.core import NetsimCore
+from netsim.transport import Node
 
 from _security_harness import (AGENT_INBOUND_KINDS, KEY, MISSION, POSITIONS, SPEC, WRONG_KEY,
                                FakeTransport, Team, hostile_message, make_agent, mutate_bytes,
