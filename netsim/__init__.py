@@ -18,8 +18,8 @@ from typing import Any
 from . import keys
 from .core import NetsimCore
 from .errors import FaultError, MessageError, NetsimError, TransportError
-from .faults import (FAULT_KINDS, BurstLoss, Crash, Delay, Duplicate, Fault, FaultSchedule,
-                     LinkDown, Loss, Partition, Reorder, Window, fault_from_dict)
+from .faults import (FAULT_KINDS, BurstLoss, Crash, Delay, DropReason, Duplicate, Fault,
+                     FaultSchedule, LinkDown, Loss, Partition, Reorder, Window, fault_from_dict)
 from .linkmodel import COUNTERS, METRICS, LinkModel, Verdict
 from .memory import MemoryNetwork, MemoryTimer, MemoryTransport
 from .messages import (BROADCAST, COORDINATOR, MAX_MESSAGE_BYTES, MESSAGE_KINDS, NETSIM,
@@ -40,7 +40,7 @@ __all__ = [
     # keys
     "keys",
     # radio model
-    "LinkModel", "Verdict", "COUNTERS", "METRICS",
+    "LinkModel", "Verdict", "DropReason", "COUNTERS", "METRICS",
     "FaultSchedule", "Fault", "Window", "LinkDown", "Partition", "Loss", "BurstLoss", "Delay",
     "Duplicate", "Reorder", "Crash", "FAULT_KINDS", "fault_from_dict",
     # transports

@@ -1,4 +1,9 @@
-"""Fault specifications for the radio: what can go wrong, where and when (pure data, no I/O).
+"""Fault specifications for the radio: what can go wrong, where, when, and what it does.
+
+A fault is immutable data (its kind, keys and window). What it does to one message it
+applies to is its :meth:`Fault.apply`: an :class:`Effect` (dropped, delayed, copied or
+nothing), drawing from the message's link through a :class:`FaultContext` that the link model
+provides. No I/O, no clock.
 
 A schedule file is TOML with one ``[[fault]]`` table per fault::
 
@@ -39,12 +44,16 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from os import PathLike
-from typing import Any, ClassVar, Iterator, Mapping
+from typing import Any, ClassVar, Iterator, Mapping, NamedTuple, Protocol
 
 from .errors import FaultError
 
 __all__ = [
+    "DropReason",
+    "Effect",
+    "FaultContext",
     "Window",
     "Fault",
     "LinkDown",
@@ -59,6 +68,43 @@ __all__ = [
     "FaultSchedule",
     "fault_from_dict",
 ]
+
+
+class DropReason(StrEnum):
+    """Why the radio drops a message (the link model counts each apart)."""
+
+    RANGE = "range"  # out of communication range: no fault involved
+    FAULT = "fault"  # a fault cuts the link: link down, partition, crash
+    LOSS = "loss"  # a random loss: loss, burst loss
+
+
+class Effect(NamedTuple):
+    """What one fault does to one message: drop it (``drop``, the rest then does not matter),
+    or delay it by ``delay_s`` and/or have a copy follow ``copy_gap_s`` after it (None: no
+    copy). ``Effect()`` does nothing. A NamedTuple: cheap to build, as delays are per message."""
+
+    drop: DropReason | None = None
+    delay_s: float = 0.0
+    copy_gap_s: float | None = None
+
+
+_NOTHING = Effect()
+_CUT = Effect(drop=DropReason.FAULT)
+_LOST = Effect(drop=DropReason.LOSS)
+
+
+class FaultContext(Protocol):
+    """What a fault sees of the message it applies to: that message's link, with its random
+    stream and the fault's own state on it (provided by the link model)."""
+
+    def random(self) -> float:
+        """The next draw, uniform in [0, 1), of the link's own random stream."""
+
+    def recall(self, default: Any) -> Any:
+        """This fault's state on this link (``default`` until it remembers one)."""
+
+    def remember(self, state: Any) -> None:
+        """Keep ``state`` as this fault's state on this link, for its next message."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +134,6 @@ class Fault:
     """Base of every fault: a window and an optional name; ``a``/``b`` select one link."""
 
     KIND: ClassVar[str] = ""
-    DROPS: ClassVar[bool] = False  # deterministic drop (reason "fault") when it matches
 
     window: Window = field(default_factory=Window)
     name: str = ""
@@ -106,6 +151,15 @@ class Fault:
     def agents(self) -> set[int]:
         """Agent indices this fault names (for validation against the team size)."""
         return {x for x in (self.a, self.b) if x is not None}
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        """What this fault does to one message it matches while active.
+
+        The link model calls it for every such message, in schedule order. A random fault
+        draws from ``ctx`` only when it can act, and always in the same order: seeded runs
+        depend on it.
+        """
+        raise NotImplementedError
 
     def to_dict(self) -> dict[str, Any]:
         """The fault as a JSON-able dict in schedule-file form (for reports)."""
@@ -125,7 +179,9 @@ class LinkDown(Fault):
     """The link a-b (or only a -> b) is down."""
 
     KIND: ClassVar[str] = "link_down"
-    DROPS: ClassVar[bool] = True
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        return _CUT
 
 
 @dataclass(frozen=True)
@@ -133,7 +189,6 @@ class Partition(Fault):
     """The team is split into groups; no message crosses between groups."""
 
     KIND: ClassVar[str] = "partition"
-    DROPS: ClassVar[bool] = True
     groups: tuple[frozenset[int], ...] = ()
 
     def _group(self, agent: int) -> int:
@@ -148,6 +203,9 @@ class Partition(Fault):
     def agents(self) -> set[int]:
         return set().union(*self.groups) if self.groups else set()
 
+    def apply(self, ctx: FaultContext) -> Effect:
+        return _CUT
+
 
 @dataclass(frozen=True)
 class Loss(Fault):
@@ -155,6 +213,11 @@ class Loss(Fault):
 
     KIND: ClassVar[str] = "loss"
     p: float = 0.0
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        if self.p > 0.0 and ctx.random() < self.p:
+            return _LOST
+        return _NOTHING
 
 
 @dataclass(frozen=True)
@@ -167,6 +230,14 @@ class BurstLoss(Fault):
     loss_good: float = 0.0
     loss_bad: float = 1.0
 
+    def apply(self, ctx: FaultContext) -> Effect:
+        bad = ctx.recall(False)  # the chain's state on this link: starts good
+        bad = (ctx.random() >= self.p_exit) if bad else (ctx.random() < self.p_enter)
+        ctx.remember(bad)
+        if ctx.random() < (self.loss_bad if bad else self.loss_good):
+            return _LOST
+        return _NOTHING
+
 
 @dataclass(frozen=True)
 class Delay(Fault):
@@ -175,6 +246,10 @@ class Delay(Fault):
     KIND: ClassVar[str] = "delay"
     delay_s: float = 0.0
     jitter_s: float = 0.0
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        extra = self.delay_s + (self.jitter_s * ctx.random() if self.jitter_s > 0.0 else 0.0)
+        return Effect(delay_s=extra) if extra > 0.0 else _NOTHING
 
 
 @dataclass(frozen=True)
@@ -185,6 +260,11 @@ class Duplicate(Fault):
     p: float = 0.0
     gap_s: float = 0.0
 
+    def apply(self, ctx: FaultContext) -> Effect:
+        if self.p > 0.0 and ctx.random() < self.p:
+            return Effect(copy_gap_s=self.gap_s)
+        return _NOTHING
+
 
 @dataclass(frozen=True)
 class Reorder(Fault):
@@ -194,13 +274,19 @@ class Reorder(Fault):
     p: float = 0.0
     max_delay_s: float = 0.0
 
+    def apply(self, ctx: FaultContext) -> Effect:
+        if self.p > 0.0 and ctx.random() < self.p:
+            extra = self.max_delay_s * ctx.random()
+            if extra > 0.0:  # a hold of 0 s (max_delay_s = 0) delays nothing
+                return Effect(delay_s=extra)
+        return _NOTHING
+
 
 @dataclass(frozen=True)
 class Crash(Fault):
     """Agent ``agent`` is down for the window; the radio drops its traffic both ways."""
 
     KIND: ClassVar[str] = "crash"
-    DROPS: ClassVar[bool] = True
     agent: int = 0
 
     def matches(self, src: int, dst: int) -> bool:
@@ -208,6 +294,9 @@ class Crash(Fault):
 
     def agents(self) -> set[int]:
         return {self.agent}
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        return _CUT
 
 
 FAULT_KINDS: dict[str, type[Fault]] = {

@@ -9,11 +9,13 @@ relative tolerance of 1e-9 for floating-point rounding), where the distance is
 
 An agent whose position is not yet known (no telemetry) is out of range of everyone.
 
-**Faults** (:mod:`netsim.faults`) are applied in schedule order to in-range messages: a matching
+**Faults** (:mod:`netsim.faults`) apply themselves, in schedule order, to in-range messages:
+each active fault that matches says what it does (:meth:`~netsim.faults.Fault.apply`). A
 ``link_down``/``partition``/``crash`` drops (reason ``"fault"``); ``loss``/``burst_loss`` drop at
-random (reason ``"loss"``, counted in ``dropped_fault`` too); ``delay``, ``reorder`` and
-``duplicate`` change the delivery delays. Stage windows use the message's stage; time windows
-the ``now`` passed in (seconds since mission start).
+random (reason ``"loss"``, counted in ``dropped_fault`` too); the first drop decides. The delays
+of ``delay`` and ``reorder`` add up; the first ``duplicate`` that fires adds a copy. Stage
+windows use the message's stage; time windows the ``now`` passed in (seconds since mission
+start).
 
 **Determinism.** Randomness comes from one seed through per-link substreams
 (``SeedSequence(seed, spawn_key=(src, dst))``): the draws of one link never depend on traffic
@@ -30,7 +32,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .errors import NetsimError
-from .faults import (BurstLoss, Delay, Duplicate, Fault, FaultSchedule, Loss, Reorder)
+from .faults import DropReason, Fault, FaultSchedule
 
 __all__ = ["Verdict", "LinkModel", "COUNTERS", "METRICS"]
 
@@ -50,12 +52,12 @@ class Verdict:
     delays : tuple of float
         Extra delay (s, beyond transport latency) of each delivered copy: empty = dropped, one
         = delivered once, two = duplicated.
-    reason : {None, "range", "fault", "loss"}
+    reason : DropReason or None
         Why it was dropped (None if delivered).
     """
 
     delays: tuple[float, ...]
-    reason: str | None = None
+    reason: DropReason | None = None
 
     @property
     def delivered(self) -> bool:
@@ -72,9 +74,7 @@ class Verdict:
 
 
 _DELIVER = Verdict((0.0,))
-_RANGE = Verdict((), "range")
-_FAULT = Verdict((), "fault")
-_LOSS = Verdict((), "loss")
+_DROPPED = {reason: Verdict((), reason) for reason in DropReason}
 
 
 @dataclass
@@ -85,6 +85,30 @@ class _Entry:
     cleared: bool = False
     effects: dict[str, int] = field(
         default_factory=lambda: {"dropped": 0, "delayed": 0, "duplicated": 0})
+
+
+class _Context:
+    """A fault's view of one message's link (implements :class:`~netsim.faults.FaultContext`):
+    the link's random stream (looked up on first use) and, for the fault at ``index``, its
+    state on the link. One per routed message; the link model points it at each fault."""
+
+    __slots__ = ("_model", "_src", "_dst", "_rng", "index")
+
+    def __init__(self, model: LinkModel, src: int, dst: int) -> None:
+        self._model, self._src, self._dst = model, src, dst
+        self._rng: np.random.Generator | None = None
+        self.index = -1
+
+    def random(self) -> float:
+        if self._rng is None:
+            self._rng = self._model._rng(self._src, self._dst)
+        return self._rng.random()
+
+    def recall(self, default: Any) -> Any:
+        return self._model._fault_state.get((self.index, self._src, self._dst), default)
+
+    def remember(self, state: Any) -> None:
+        self._model._fault_state[(self.index, self._src, self._dst)] = state
 
 
 class LinkModel:
@@ -122,7 +146,8 @@ class LinkModel:
         self._pos: list[list[tuple[int, tuple[float, ...]]]] = [[] for _ in range(n_agents)]
         self._entries: list[_Entry] = []
         self._rngs: dict[tuple[int, int], np.random.Generator] = {}
-        self._ge_bad: dict[tuple[int, int, int], bool] = {}
+        # Per (fault index, src, dst): what the fault remembers of the link (FaultContext).
+        self._fault_state: dict[tuple[int, int, int], Any] = {}
         self._totals = [0] * len(COUNTERS)
         self._per_stage: dict[int, list[int]] = {}
         self._per_link: dict[tuple[int, int], list[int]] = {}
@@ -246,42 +271,22 @@ class LinkModel:
 
     def _apply_faults(self, src: int, dst: int, stage: int, now: float) -> Verdict:
         delay, dup_gap, effects = 0.0, None, []
+        ctx = _Context(self, src, dst)
         for e in self._entries:
             f = e.fault
             if e.cleared or not f.window.active(stage, now) or not f.matches(src, dst):
                 continue
-            if f.DROPS:
+            ctx.index = e.index
+            effect = f.apply(ctx)
+            if effect.drop is not None:
                 e.effects["dropped"] += 1
-                return _FAULT
-            if isinstance(f, Loss):
-                if f.p > 0.0 and self._rng(src, dst).random() < f.p:
-                    e.effects["dropped"] += 1
-                    return _LOSS
-            elif isinstance(f, BurstLoss):
-                rng, k = self._rng(src, dst), (e.index, src, dst)
-                bad = self._ge_bad.get(k, False)
-                bad = (rng.random() >= f.p_exit) if bad else (rng.random() < f.p_enter)
-                self._ge_bad[k] = bad
-                if rng.random() < (f.loss_bad if bad else f.loss_good):
-                    e.effects["dropped"] += 1
-                    return _LOSS
-            elif isinstance(f, Delay):
-                extra = f.delay_s + (f.jitter_s * self._rng(src, dst).random()
-                                     if f.jitter_s > 0.0 else 0.0)
-                if extra > 0.0:
-                    delay += extra
-                    effects.append((e, "delayed"))
-            elif isinstance(f, Reorder):
-                rng = self._rng(src, dst)
-                if f.p > 0.0 and rng.random() < f.p:
-                    extra = f.max_delay_s * rng.random()
-                    if extra > 0.0:  # a hold of 0 s (max_delay_s = 0) delays nothing
-                        delay += extra
-                        effects.append((e, "delayed"))
-            elif isinstance(f, Duplicate):
-                if f.p > 0.0 and self._rng(src, dst).random() < f.p and dup_gap is None:
-                    dup_gap = f.gap_s
-                    effects.append((e, "duplicated"))
+                return _DROPPED[effect.drop]
+            if effect.delay_s > 0.0:
+                delay += effect.delay_s
+                effects.append((e, "delayed"))
+            if effect.copy_gap_s is not None and dup_gap is None:
+                dup_gap = effect.copy_gap_s
+                effects.append((e, "duplicated"))
         for e, what in effects:
             e.effects[what] += 1
         if dup_gap is None:
@@ -310,7 +315,7 @@ class LinkModel:
         if self._entries and (stage > self._clock[0] or now > self._clock[1]):
             self.tick(stage, now)
         if not self.in_range(src, dst, stage):
-            verdict = _RANGE
+            verdict = _DROPPED[DropReason.RANGE]
         elif self._entries:
             verdict = self._apply_faults(src, dst, stage, now)
         else:
@@ -331,11 +336,11 @@ class LinkModel:
                     c[_DUP] += len(verdict.delays) - 1
                 if verdict.delays[0] > 0.0:
                     c[_DEL] += 1
-            elif verdict.reason == "range":
+            elif verdict.reason is DropReason.RANGE:
                 c[_DR] += 1
             else:
                 c[_DF] += 1
-                if verdict.reason == "loss":
+                if verdict.reason is DropReason.LOSS:
                     c[_DL] += 1
         return verdict
 
