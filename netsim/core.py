@@ -11,15 +11,26 @@ fault commands and keeps the statistics.
 from __future__ import annotations
 
 import json
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from .errors import FaultError, MessageError, NetsimError
 from .faults import fault_from_dict
 from .linkmodel import LinkModel
-from .messages import (BROADCAST, COORDINATOR, Commit, FaultCommand, Message, StagePositions,
-                       Telemetry, decode, peek_header, verify)
+from .messages import (
+    BROADCAST,
+    COORDINATOR,
+    Commit,
+    FaultCommand,
+    Message,
+    StagePositions,
+    Telemetry,
+    decode,
+    peek_header,
+    verify,
+)
 
 __all__ = ["NetsimCore"]
 
@@ -29,7 +40,8 @@ class NetsimCore:
 
     Used by the relay process and by the memory network, so that both route, count and reject
     identically. Times passed in are the caller's clock; mission time (for fault windows) counts
-    from the first stage start (:meth:`on_stage`).
+    from the first stage start (:meth:`on_stage`). A netsim started by hand serves mission after
+    mission: each stage 0 after the first starts from the state of a fresh netsim.
 
     Positions come from three sources: each stage's start says where every UAV is (the
     coordinator's :class:`~netsim.messages.StagePositions`), an agent's commit says where it
@@ -49,8 +61,12 @@ class NetsimCore:
 
     def __init__(self, mission: str, link: LinkModel, key: bytes | None = None) -> None:
         self.mission = mission
-        self.link = link
         self.key = key
+        self._start(link)
+
+    def _start(self, link: LinkModel) -> None:
+        """Everything one mission's traffic changes, as before its first message."""
+        self.link = link
         self.t0: float | None = None
         self.rejected: dict[str, int] = {}
         self.commands: list[dict[str, Any]] = []
@@ -225,6 +241,10 @@ class NetsimCore:
         if dims and msg.positions.shape[1] not in dims:
             self._reject("stage_positions")
             return None
+        if msg.stage == 0 and self.t0 is not None:
+            # Another mission on this netsim (parts started by hand): report it as a fresh
+            # netsim would, not on top of the one before.
+            self._start(self.link.fresh())
         for i in range(n):
             self.link.set_position(i, msg.positions[i], msg.stage)
         if self.t0 is None:

@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -153,10 +154,16 @@ class LinkModel:
         self._per_link: dict[tuple[int, int], list[int]] = {}
         self._applied: list[dict[str, Any]] = []
         self._clock = (0, 0.0)  # latest (stage, now) seen: the log's monotone clock
+        self._schedule = faults
         if faults is not None:
             faults.validate(n_agents)
             for f in faults:
                 self._entries.append(_Entry(f, len(self._entries)))
+
+    def fresh(self) -> LinkModel:
+        """A link model as this one was built: the same radio, schedule and seed, nothing seen yet
+        (no positions, counters, live faults or random draws)."""
+        return LinkModel(self.n_agents, self.comm_range, self.metric, self._schedule, self.seed)
 
     # --- positions ------------------------------------------------------------------------
 

@@ -25,7 +25,8 @@ EXAMPLES = ROOT / "examples"
 MISSION = "handstart"
 KEY = "5f" * 32
 #: What must not differ between two flights of the same mission. Timings and pids aside, so do the
-#: acknowledgements: one is sent on its own only where the answer that implies it is slow.
+#: acknowledgements (one goes on its own only where the answer that implies it is slow) and, where
+#: ``exact`` is off, retransmissions (the plane's candidate geometry makes messages of ~80 kB).
 COMPARED = ("trajectory", "choices", "matches_centralised")
 
 
@@ -70,11 +71,11 @@ def _fly_by_hand(scenario: Path, endpoint: str, key_file: Path, algorithm: str, 
     return report.to_json()
 
 
-def _compared(report: dict[str, Any]) -> dict[str, Any]:
+def _compared(report: dict[str, Any], *, exact: bool = True) -> dict[str, Any]:
     out = {k: report[k] for k in COMPARED if k in report}
     totals = report["messages"]["totals"]
     out["dropped"] = (totals["dropped_range"], totals["dropped_fault"])
-    out["kinds"] = {stage: {kind: n for kind, n in kinds.items() if kind != "ack"}
+    out["kinds"] = {stage: {kind: n if exact else n > 0 for kind, n in kinds.items() if kind != "ack"}
                     for stage, kinds in report["messages_by_kind"]["per_stage"].items()}
     return out
 
@@ -110,4 +111,4 @@ def test_a_plane_team_starts_by_hand_and_reports_as_when_spawned(key_file: Path)
     assert fresh["matches_centralised"] and fresh["messages"]["totals"]["dropped_range"] == 0
     with _netsim(scenario, key_file) as endpoint:
         report = _fly_by_hand(scenario, endpoint, key_file, "optimal", 1)
-    assert _compared(report) == _compared(fresh)
+    assert _compared(report, exact=False) == _compared(fresh, exact=False)

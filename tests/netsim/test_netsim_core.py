@@ -1,0 +1,58 @@
+"""NetsimCore across missions: a netsim started by hand serves one mission after another."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from netsim import messages as m
+from netsim.core import NetsimCore
+from netsim.faults import FaultSchedule, fault_from_dict
+from netsim.linkmodel import LinkModel
+
+pytestmark = pytest.mark.unit
+
+MISSION = "reuse"
+KEY = bytes(range(32))
+
+
+def _stage(stage: int, positions: list[float]) -> bytes:
+    pos = np.asarray(positions, dtype=np.float64)[:, None]
+    return m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=stage, positions=pos), KEY)
+
+
+def _ack(src: int, dst: int, stage: int, seq: int) -> bytes:
+    return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq, acked_seq=0), KEY)
+
+
+def _fly(core: NetsimCore, t0: float, spread: float) -> None:
+    """Three stages; in the last the team spreads so that 0 and 1 are out of range."""
+    for k in range(3):
+        core.on_stage(_stage(k, [0.0, spread if k == 2 else 2.0, 4.0]), t0 + k)
+        for seq in range(4):
+            core.on_radio(0, _ack(0, 1, k, seq), t0 + k + 0.1)
+            core.on_radio(1, _ack(1, 2, k, seq), t0 + k + 0.2)
+    core.on_radio(2, b"not a message", t0 + 2.5)
+
+
+def _core() -> NetsimCore:
+    schedule = FaultSchedule((fault_from_dict({"kind": "loss", "p": 0.5}, "fault[0]", 3),))
+    return NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", schedule, seed=7), KEY)
+
+
+def test_every_mission_reports_what_a_fresh_netsim_would() -> None:
+    fresh = _core()
+    _fly(fresh, 0.0, 9.0)
+    reused = _core()
+    for i in range(3):
+        _fly(reused, 100.0 * (i + 1), 9.0)
+        assert reused.stats() == fresh.stats()
+
+
+def test_the_second_mission_does_not_route_with_the_first_ones_positions() -> None:
+    core = _core()
+    _fly(core, 0.0, 9.0)  # the first mission ends spread out
+    core.on_stage(_stage(0, [0.0, 2.0, 4.0]), 50.0)
+    assert core.stats()["totals"]["dropped_range"] == 0
+    core.on_radio(0, _ack(0, 1, 0, 0), 50.1)
+    assert core.stats()["totals"]["dropped_range"] == 0
