@@ -1,6 +1,6 @@
 """The centralised receding-horizon mission on the lattice (``coopsearch simulate``).
 
-Semantics (issue 2): at stage ``k = 0 .. S-1`` the team is on row ``k`` at positions
+Semantics: at stage ``k = 0 .. S-1`` the team is on row ``k`` at positions
 ``x[k]``; it plans over rows ``k+1 .. k+L`` with the chosen algorithm, every vehicle
 executes the first step of its plan, ``x[k+1] = paths[:, 0]``, and collects
 ``field[k+1][x_n[k+1]]``. Planning uses :func:`planners.plan_lattice_with_fallback`, so a
