@@ -18,15 +18,53 @@ from typing import Any
 from . import keys
 from .core import NetsimCore
 from .errors import FaultError, MessageError, NetsimError, TransportError
-from .faults import (FAULT_KINDS, BurstLoss, Crash, Delay, DropReason, Duplicate, Fault,
-                     FaultSchedule, LinkDown, Loss, Partition, Reorder, Window, fault_from_dict)
+from .faults import (
+    FAULT_KINDS,
+    BurstLoss,
+    Crash,
+    Delay,
+    DropReason,
+    Duplicate,
+    Fault,
+    FaultSchedule,
+    LinkDown,
+    Loss,
+    Partition,
+    Reorder,
+    Window,
+    fault_from_dict,
+)
 from .linkmodel import COUNTERS, METRICS, LinkModel, Verdict
 from .memory import MemoryNetwork, MemoryTimer, MemoryTransport
-from .messages import (BROADCAST, COORDINATOR, MAX_MESSAGE_BYTES, MESSAGE_KINDS, NETSIM,
-                       WIRE_VERSION, Ack, ChainBackward, ChainForward, Commit, FaultCommand,
-                       Header, Hello, LeaderSums, LeaderSweep, Message, Restart, Shutdown,
-                       StageStart,
-                       Telemetry, decode, encode, load_key, peek_header, register, sign, verify)
+from .messages import (
+    BROADCAST,
+    COORDINATOR,
+    MAX_MESSAGE_BYTES,
+    MESSAGE_KINDS,
+    NETSIM,
+    WIRE_VERSION,
+    Ack,
+    ChainBackward,
+    ChainForward,
+    Commit,
+    FaultCommand,
+    Header,
+    Hello,
+    LeaderSums,
+    LeaderSweep,
+    Message,
+    Restart,
+    Shutdown,
+    StageStart,
+    Telemetry,
+    decode,
+    encode,
+    load_key,
+    peek_header,
+    register,
+    sign,
+    verify,
+)
 from .transport import PUBLISHES, RECEIVES, Handler, Node, PeerHandler, Timer, Transport
 
 __all__ = [

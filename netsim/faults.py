@@ -43,10 +43,11 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from os import PathLike
-from typing import Any, ClassVar, Iterator, Mapping, NamedTuple, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 from .errors import FaultError
 

@@ -30,17 +30,17 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from .errors import TransportError
 from .core import NetsimCore
+from .errors import TransportError
 from .faults import FaultSchedule
 from .keys import validate_mission
 from .linkmodel import LinkModel
-from .transport import (RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish,
-                        check_radio)
+from .transport import RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish, check_radio
 
 __all__ = ["MemoryNetwork", "MemoryTransport", "MemoryTimer"]
 

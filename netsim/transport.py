@@ -38,8 +38,9 @@ netsim does with the traffic is :class:`netsim.core.NetsimCore`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 from .errors import MessageError, TransportError
 from .messages import Header, peek_header

@@ -31,15 +31,15 @@ import queue
 import socket
 import threading
 import time
-from typing import Any, Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 import zenoh
 
 from . import keys
 from .errors import MessageError, NetsimError, TransportError
 from .messages import open_stats
-from .transport import (RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish,
-                        check_radio)
+from .transport import RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish, check_radio
 
 __all__ = [
     "free_tcp_port",
@@ -528,10 +528,14 @@ def query_stats(session: zenoh.Session, mission: str, timeout: float = 2.0,
     """
     selector = keys.netsim_stats(mission)
     # With a key, hear every replier unconsolidated: a rogue must not hide the netsim.
-    extra = {"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE} if key else {}
     refused: list[str] = []
     try:
-        for reply in session.get(selector, timeout=timeout, **extra):  # as they arrive
+        if key:
+            replies = session.get(selector, timeout=timeout, target=zenoh.QueryTarget.ALL,
+                                  consolidation=zenoh.ConsolidationMode.NONE)
+        else:
+            replies = session.get(selector, timeout=timeout)
+        for reply in replies:  # as they arrive
             if reply.ok is None:
                 continue
             try:

@@ -21,15 +21,40 @@ from ..errors import MessageError  # noqa: F401  (here too, as before: receivers
 from .codec import decode, encode, peek_header
 from .framing import MAX_MESSAGE_BYTES
 from .keyfile import load_key
-from .kinds import (BROADCAST, COORDINATOR, HEADER_FIELDS, MAX_AGENT, MESSAGE_KINDS, NETSIM,
-                    PROTOCOL_ALGORITHMS, WIRE_VERSION, Ack, Beacon, ChainBackward, ChainForward,
-                    Commit, ContingencyUpdate, FaultCommand, Header, Hello, LeaderSums,
-                    LeaderSweep, Message, Rejoin, Restart, Shutdown, StagePositions, StageStart,
-                    Telemetry, register)
+from .kinds import (
+                    BROADCAST,
+                    COORDINATOR,
+                    HEADER_FIELDS,
+                    MAX_AGENT,
+                    MESSAGE_KINDS,
+                    NETSIM,
+                    PROTOCOL_ALGORITHMS,
+                    WIRE_VERSION,
+                    Ack,
+                    Beacon,
+                    ChainBackward,
+                    ChainForward,
+                    Commit,
+                    ContingencyUpdate,
+                    FaultCommand,
+                    Header,
+                    Hello,
+                    LeaderSums,
+                    LeaderSweep,
+                    Message,
+                    Rejoin,
+                    Restart,
+                    Shutdown,
+                    StagePositions,
+                    StageStart,
+                    Telemetry,
+                    register,
+)
 from .mac import MAC_BYTES, open_stats, seal_stats, sign, verify
 from .schema import MAX_ARRAY_ELEMENTS, MAX_SEQ, Array, Bool, Float, Int, Spec, Str, spec
 
 __all__ = [
+    "MAX_SEQ",
     "WIRE_VERSION",
     "PROTOCOL_ALGORITHMS",
     "MAX_MESSAGE_BYTES",

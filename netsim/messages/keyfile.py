@@ -7,7 +7,7 @@ would show them.
 from __future__ import annotations
 
 import os
-from typing import Mapping
+from collections.abc import Mapping
 
 from ..errors import NetsimError
 
