@@ -81,9 +81,10 @@ import numpy as np
 
 import dataclasses
 
-from netsim.messages import Ack, Beacon, ChainBackward, ContingencyUpdate, LeaderSums, Message, Restart
+from netsim.messages import Ack, Beacon, ContingencyUpdate, Message, Restart
 
-from .rounds import Decide, Fallback, RoundContext, Segment, Send, make_round, relays_after_deciding
+from .algorithms import ROUNDS
+from .rounds import Decide, Fallback, RoundContext, Segment, Send
 from .world import AgentWorld
 
 __all__ = ["Committed", "AgentProtocol", "Timing", "MAX_BUFFERED", "LINK_NONE", "LINK_DOWN", "LINK_UP"]
@@ -93,15 +94,11 @@ MAX_BUFFERED = 256
 
 LINK_NONE, LINK_DOWN, LINK_UP = -1, 0, 1
 
-#: Messages to the left neighbour that carry our next contingency once we have committed
-#: (sparing a ContingencyUpdate; a leftward LeaderSums is the only LeaderSums sent left).
-_TELLS_LEFT = (ChainBackward, LeaderSums)
 #: Messages from the right neighbour that may carry what it flies next.
-_CARRIES_CONTINGENCY = (ContingencyUpdate, ChainBackward, LeaderSums)
+_CARRIES_CONTINGENCY = ROUNDS.tells_left | {ContingencyUpdate.KIND}
 
 #: Message kinds that are acknowledged and retransmitted.
-RELIABLE = frozenset({"beacon", "chain_forward", "chain_backward", "leader_sweep", "leader_sums", "restart",
-                      "contingency_update"})
+RELIABLE = frozenset({Beacon.KIND, Restart.KIND, ContingencyUpdate.KIND}) | ROUNDS.kinds
 
 
 @dataclass(frozen=True)
@@ -316,7 +313,7 @@ class AgentProtocol:
         """Have the world compute what this agent's round of ``stage`` starts from: optimal's
         candidate sets, best leader's myopic paths, and in best paths the chain's first
         agent's (the others start from their neighbour's paths)."""
-        if self.algorithm == "best-paths" and self.index != 0:
+        if not ROUNDS.rules(self.algorithm).prepares(self.index):
             return
         try:
             self.world.prepare(stage, self.position, self.algorithm)
@@ -338,7 +335,7 @@ class AgentProtocol:
         if isinstance(msg, Beacon):
             return self._on_beacon(msg, now)
         started = self._implied_ack(msg, now)
-        late_info = isinstance(msg, _CARRIES_CONTINGENCY) and msg.stage < self.stage
+        late_info = msg.KIND in _CARRIES_CONTINGENCY and msg.stage < self.stage
         if late_info and msg.contingency is not None:
             # What a neighbour flies next stays true after our stage moved on (it may be
             # all we will know of it if the link now goes down).
@@ -377,30 +374,9 @@ class AgentProtocol:
         self.counters["sent_ack"] += len(out)
         return out
 
-    #: Kinds whose Ack waits for our answer (see :meth:`_defer_ack`), and that answer's kind:
-    #: the backward answers a forward, the sums a sweep (and see :meth:`_answer_kinds`).
-    #: Not a sums vector that nothing of ours follows: our next-stage beacon would say we
-    #: committed, but the netsim holds it until its recipient (the sender of the sums) has
-    #: committed too, which in best leader can be long after.
-    _ANSWER = {"chain_forward": "chain_backward", "leader_sweep": "leader_sums"}
-    #: The other way round: what a message of each answering kind acknowledges of ours.
-    _ANSWERS_TO = {answer: kind for kind, answer in _ANSWER.items()}
-
     def _answer_kinds(self, msg: Message) -> tuple[str, ...]:
-        """Kinds of our message to ``msg``'s sender (same stage) that will acknowledge it:
-        :attr:`_ANSWER`, and for best leader's sums from a neighbour the relay we send it once
-        we have decided with them (:func:`~agent.rounds.relays_after_deciding`)."""
-        answer = self._ANSWER.get(msg.KIND)
-        if answer is not None:
-            return (answer,)
-        if isinstance(msg, LeaderSums) and relays_after_deciding(self.index, self.n_agents, -msg.direction) \
-                and msg.sender == self.index - msg.direction:
-            return ("leader_sums",)
-        return ()
-
-    #: What we send a right neighbour first in a stage, in each algorithm's round: it
-    #: acknowledges that neighbour's answer to our beacon (see :meth:`_on_beacon`).
-    _FIRST_RIGHTWARDS = ("chain_forward", "leader_sweep")
+        """Kinds of our message to ``msg``'s sender (same stage) that will acknowledge it."""
+        return ROUNDS.answered_by(msg, self.index, self.n_agents)
 
     def _defer_ack(self, msg: Message, ack: Send, now: float, answers: tuple[str, ...]) -> list[Output]:
         """Leave the Ack of ``msg`` to our answer (a message of one of the kinds ``answers``,
@@ -433,10 +409,10 @@ class AgentProtocol:
 
     def _acked_by(self, msg: Message, result: list[Output]) -> bool:
         """Whether the outputs of handling ``msg`` (a first copy, of this stage) already
-        answer it, so no :class:`Ack` is needed: the answer of :attr:`_ANSWER`, or for a
-        backward the next stage's beacon to its sender."""
-        if isinstance(msg, ChainBackward):
-            return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == "beacon"
+        answer it, so no :class:`Ack` is needed: an answer its round declares, or for a
+        message its recipient commits on the next stage's beacon to its sender."""
+        if msg.KIND in ROUNDS.commits_recipient:
+            return any(isinstance(o, Send) and o.recipient == msg.sender and o.message.KIND == Beacon.KIND
                        and o.message.stage == msg.stage + 1 for o in result)
         answers = self._answer_kinds(msg)
         return bool(answers) and any(isinstance(o, Send) and o.recipient == msg.sender
@@ -445,10 +421,9 @@ class AgentProtocol:
     def _implied_ack(self, msg: Message, now: float) -> list[Output]:
         """The acknowledgement a message carries for one of ours (see the module docstring).
         Returns what follows when it completes a link's handshake (the round may start)."""
-        if (msg.KIND in self._FIRST_RIGHTWARDS and msg.sender == self.index - 1) or \
-                (msg.KIND == "leader_sweep" and msg.sender == self.index + 1):
+        if ROUNDS.confirms_link(msg.KIND, self.index - msg.sender):
             # The neighbour plans with us, so it knows the link is up: it has our answer to
-            # its beacon (a sweep goes only over a link its sender has decided up).
+            # its beacon.
             link, early = self._find_link(msg.sender, msg.stage)
             if link is not None and link.beacon_seq is not None and self._beacon_acked(link, early) and not early:
                 self._resolve(link)
@@ -458,16 +433,13 @@ class AgentProtocol:
         if st is None:
             return []
         attempt: int | None
-        if isinstance(msg, LeaderSums) and relays_after_deciding(msg.sender, self.n_agents, msg.direction) \
-                and msg.sender == self.index - msg.direction:
-            # Relayed once its sender had decided, with our sums: it has them (and our sweep).
-            kinds, stage, attempt = ("leader_sweep", "leader_sums"), msg.stage, msg.attempt
-        elif msg.KIND in self._ANSWERS_TO:  # answers ours of its stage and attempt
-            kinds, stage, attempt = (self._ANSWERS_TO[msg.KIND],), msg.stage, getattr(msg, "attempt", 0)
-        elif isinstance(msg, Beacon):  # our left neighbour committed: it has our backward
-            kinds, stage, attempt = ("chain_backward",), msg.stage - 1, None
+        if isinstance(msg, Beacon):  # the neighbour committed: it has what it committed on
+            kinds, stage, attempt = tuple(ROUNDS.commits_recipient), msg.stage - 1, None
         else:
-            return []
+            kinds, stage, attempt = ROUNDS.acknowledged_by(msg, self.index, self.n_agents), msg.stage, \
+                getattr(msg, "attempt", 0)
+            if not kinds:
+                return []
         for seq, p in list(st.outbox.items()):
             m = p.send.message
             if p.send.recipient == msg.sender and m.KIND in kinds and m.stage == stage \
@@ -486,10 +458,7 @@ class AgentProtocol:
         the chain rounds the backward pass ends on the left, so the left end opens; best
         leader's commits end at both ends of the chain, so the end further from its middle
         opens (the left one on a tie)."""
-        left = min(self.index, peer)
-        if self.algorithm == "best-leader" and 2 * left + 2 > self.n_agents:
-            return self.index == left + 1
-        return self.index == left
+        return self.index == ROUNDS.rules(self.algorithm).opener(min(self.index, peer), self.n_agents)
 
     def _find_link(self, peer: int, stage: int) -> tuple[_Link | None, bool]:
         """Our link to ``peer`` for ``stage``, and whether it is one probed early (the stage
@@ -548,29 +517,13 @@ class AgentProtocol:
             if msg.answers == link.beacon_seq:
                 self._beacon_acked(link, early)  # the answer to ours
             ack = Send(msg.sender, self._ack(msg))
-            if msg.sender == self.index + 1 and self.algorithm != "best-leader":
-                # The chain rounds' forward to it follows (it has nothing to do before).
-                out += self._defer_ack(msg, ack, now, self._FIRST_RIGHTWARDS)
-            elif self.algorithm == "best-leader" and msg.answers == link.beacon_seq \
-                    and self._sweep_in_time(msg.sender):
-                out += self._defer_ack(msg, ack, now, ("leader_sweep",))
-            else:
-                out += self._count_acks([ack])
+            kinds = ROUNDS.rules(self.algorithm).beacon_acked_by(self.index, msg.sender, self.n_agents,
+                                                                 msg.answers == link.beacon_seq)
+            out += self._defer_ack(msg, ack, now, kinds) if kinds else self._count_acks([ack])
         if not early:
             self._resolve(link)
             out += self._maybe_start(now)
         return out
-
-    def _sweep_in_time(self, peer: int) -> bool:
-        """Best leader: whether our sweep to ``peer``, the end that answered our beacon, can
-        be the acknowledgement of that answer: ``peer`` starts planning, and so relays the
-        sweeps, only once it knows the link, and it needs to no sooner than the other sweep
-        reaches it. A sweep from the left end reaches agent ``j`` after ``j`` hops, one from
-        the right end after ``N - 1 - j``; on a tie both wait for the later one, which is
-        what the stage waits for anyway. Only the link left of the middle of an even chain
-        fails this (its right end's leftward sweep comes a hop before our rightward one)."""
-        far = self.n_agents - 1 - peer
-        return peer <= far if peer == self.index + 1 else far <= peer
 
     def _beacon(self, peer: int, stage: int, answers: int = -1) -> Send:
         """Our beacon of ``stage`` to ``peer`` (answering its beacon ``answers``, or opening)."""
@@ -726,7 +679,7 @@ class AgentProtocol:
     def _dispatch(self, msg: Message, now: float) -> list[Output]:
         st = self.st
         assert st is not None
-        if isinstance(msg, _CARRIES_CONTINGENCY) and msg.contingency is not None:
+        if msg.KIND in _CARRIES_CONTINGENCY and msg.contingency is not None:
             self._learn(msg.sender, msg.stage + 1, msg.contingency)
             if isinstance(msg, ContingencyUpdate):
                 return []
@@ -794,7 +747,7 @@ class AgentProtocol:
         if seg.first and seg.last and seg.fixed is not None:
             return self._commit(seg.fixed, True, "isolated: contingency")
         try:
-            self.round = make_round(self.algorithm, self._context(seg))
+            self.round = ROUNDS.make(self.algorithm, self._context(seg))
             out = self._apply(self.round.start(), now)
         except (ValueError, IndexError) as exc:
             # E.g. a stage beyond what the sensor can see: nothing to plan with.
@@ -811,7 +764,7 @@ class AgentProtocol:
         self.attempt = 1
         self.counters["fallback"] += 1
         seg = self.round.ctx.segment  # type: ignore[union-attr]
-        self.round = make_round("optimal", self._context(seg))
+        self.round = ROUNDS.make(self.algorithm, self._context(seg))
         return self._apply(self.round.start(), now) if start else []
 
     def _restart_upstream(self, now: float) -> list[Output]:
@@ -821,7 +774,7 @@ class AgentProtocol:
         out: list[Output] = []
         for o in outputs:
             if isinstance(o, Send):
-                if self.committed and o.recipient == self.index - 1 and isinstance(o.message, _TELLS_LEFT):
+                if self.committed and o.recipient == self.index - 1 and o.message.KIND in ROUNDS.tells_left:
                     # The left neighbour learns what we fly next (for a link that goes down).
                     o = Send(o.recipient, dataclasses.replace(o.message, contingency=self.contingency))
                     self._told_left = True
