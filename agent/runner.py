@@ -32,7 +32,8 @@ from netsim.messages import (COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoi
                              encode)
 from netsim.transport import Timer, Transport
 
-from .protocol import RELIABLE, AgentProtocol, Committed
+from .protocol import AgentProtocol, Committed
+from .reliability import RELIABLE
 from .rounds import Send
 
 __all__ = ["AgentRunner", "RADIO_KINDS"]
