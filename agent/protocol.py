@@ -14,7 +14,7 @@ A stage, for one agent
 1. **Link sensing** (:class:`~agent.links.LinkSensing`). A beacon handshake per link decides
    it up or down for the stage, by the probe time at the latest. The next stage's beacons go
    out as soon as this agent commits, so a stage usually starts with its links decided.
-2. **Planning** (:class:`Phase.PLANNING`). Once both links are decided, the round of the
+2. **Planning** (:attr:`Phase.PLANNING`). Once both links are decided, the round of the
    stage's algorithm (:mod:`agent.algorithms`) runs on this agent's segment (the agents
    between two down links). Planning messages that arrive earlier are held for it.
 3. **Commit** by the deadline: the round's decision, or else the *contingency* — the
@@ -26,9 +26,9 @@ A stage, for one agent
 Messages of other stages. A message of a *later* stage is held (bounded by
 :data:`MAX_BUFFERED`) until that stage starts — a neighbour may start a stage before us, as
 real processes receive the StageStart at different times — and is then handled as if it had
-come after the start; a message of an *earlier* stage is dropped and counted (``stale``),
-except that what a neighbour flies next stays true after our stage moved on; so are
-messages not addressed to this agent or not from a chain neighbour.
+come after the start. A message of an *earlier* stage is dropped and counted (``stale``), and
+so are messages not addressed to this agent or not from a chain neighbour; only what a
+neighbour flies next, which stays true after our stage moved on, is kept (and acknowledged).
 
 What is safe. With faults that start and end at stage boundaries (link down, one-way or
 both, partitions, range, crashes and restarts at stage boundaries) both ends of every

@@ -16,8 +16,8 @@ retransmission interval in a long chain or a slow stage: if it has not gone out 
 that interval the Ack is sent after all (*deferred*, from the protocol's tick). A
 retransmitted copy is acknowledged explicitly at once, and so is a message whose answer is
 not declared, or that its recipient commits on without probing the next stage at once.
-A message of a later stage held until that stage starts is acknowledged by the answer that
-follows (or deferred), as if it had come after the start.
+A message of a later stage, held until that stage starts, is acknowledged as if it had come
+after the start: by the answer its round declares (or deferred), else at once.
 """
 
 from __future__ import annotations
