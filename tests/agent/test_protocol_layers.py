@@ -15,6 +15,8 @@ from agent.sensor import LatticeSensor
 from agent.world import LatticeWorld
 from planners import LatticeSpec
 
+pytestmark = pytest.mark.unit
+
 
 def test_link_status_keeps_the_wire_values() -> None:
     assert [int(s) for s in (LinkStatus.NONE, LinkStatus.DOWN, LinkStatus.UP)] == [-1, 0, 1]
