@@ -167,7 +167,8 @@ class LeaderRound(Round):
     def _extend(self, msg: LeaderSweep, side: str) -> tuple[list[int], list[float]]:
         """Extend the message's waves by this agent's constrained best paths."""
         c = self.ctx
-        leaders, sums = [], []
+        leaders: list[int] = []
+        sums: list[float] = []
         if not msg.leaders.shape[0]:
             return leaders, sums
         if c.segment.fixed is not None:

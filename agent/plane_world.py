@@ -13,6 +13,8 @@ straight flight keeping spacings) does not apply here.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from planners import CandidateSet, PairSet
@@ -66,7 +68,7 @@ class PlaneWorld:
     def is_full(self, own: CandidateSet) -> bool:
         return own is self._own
 
-    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, np.ndarray | None]:
+    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, Any]:
         return {"origin": np.asarray(position, dtype=np.float64).reshape(-1), "samples": own.samples}
 
     def link_from(

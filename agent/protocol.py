@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import Enum, auto
 
@@ -107,6 +108,11 @@ class Committed:
 
 
 Output = Send | Committed
+
+
+def _outputs(*parts: Iterable[Output]) -> list[Output]:
+    """The outputs of several steps, in order, as one list."""
+    return [o for part in parts for o in part]
 
 
 class Phase(Enum):
@@ -274,18 +280,19 @@ class AgentProtocol:
         if isinstance(msg, Beacon):
             return self._on_beacon(msg, now)
         started = self._acknowledgements(msg, now)
+        carried = getattr(msg, "contingency", None) if msg.KIND in _CARRIES_CONTINGENCY else None
         late_info = msg.KIND in _CARRIES_CONTINGENCY and msg.stage < self.stage
-        if late_info and msg.contingency is not None:
+        if late_info and carried is not None:
             # What a neighbour flies next stays true after our stage moved on (it may be
             # all we will know of it if the link now goes down).
-            self.links.learn(msg.sender, msg.stage + 1, msg.contingency, self.contingency)
+            self.links.learn(msg.sender, msg.stage + 1, carried, self.contingency)
         ack = [self.radio.ack(msg)] if msg.KIND in RELIABLE and (msg.stage >= self.stage or late_info) else []
         if not self.radio.fresh(msg, self.stage):
-            return self.radio.acks(ack)
+            return _outputs(self.radio.acks(ack))
         if msg.stage > self.stage:
             if not self._hold(msg):
-                return self.radio.acks(ack)
-            return self.radio.ack_held(msg, ack, now)
+                return _outputs(self.radio.acks(ack))
+            return _outputs(self.radio.ack_held(msg, ack, now))
         result = started + self._dispatch(msg, now)
         return self.radio.ack_handled(msg, ack, result, now) + result
 
@@ -375,7 +382,7 @@ class AgentProtocol:
         """A neighbour's beacon: a first copy goes to its link's handshake, or is held for
         its (later) stage; a retransmitted copy is acknowledged at once."""
         if not self.radio.fresh(msg, self.stage):
-            return self.radio.acks([self.radio.ack(msg)]) if msg.stage >= self.stage else []
+            return _outputs(self.radio.acks([self.radio.ack(msg)])) if msg.stage >= self.stage else []
         self._acknowledgements(msg, now)
         link, early = self.links.for_beacon(msg.sender, msg.stage)
         if link is None:  # a later stage: answered once it begins here
@@ -406,8 +413,9 @@ class AgentProtocol:
         """A first copy of a message of the current stage, past the reliability layer."""
         st = self.st
         assert st is not None
-        if msg.KIND in _CARRIES_CONTINGENCY and msg.contingency is not None:
-            self.links.learn(msg.sender, msg.stage + 1, msg.contingency, self.contingency)
+        carried = getattr(msg, "contingency", None) if msg.KIND in _CARRIES_CONTINGENCY else None
+        if carried is not None:
+            self.links.learn(msg.sender, msg.stage + 1, carried, self.contingency)
             if isinstance(msg, ContingencyUpdate):
                 return []
         if isinstance(msg, Beacon):  # held for this stage
@@ -521,7 +529,7 @@ class AgentProtocol:
             if isinstance(o, Send):
                 if self.committed and o.recipient == self.index - 1 and o.message.KIND in ROUNDS.tells_left:
                     # The left neighbour learns what we fly next (for a link that goes down).
-                    o = Send(o.recipient, dataclasses.replace(o.message, contingency=self.contingency))
+                    o = Send(o.recipient, dataclasses.replace(o.message, contingency=self.contingency))  # type: ignore[call-arg]
                     self._told_left = True
                     self.counters[f"contingency_in_{o.message.KIND}"] += 1
                 out += self.radio.send(o, now)

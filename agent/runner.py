@@ -23,13 +23,12 @@ from __future__ import annotations
 import json
 import os
 from collections import Counter
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from netsim.errors import MessageError, TransportError
-from netsim.messages import (COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode,
-                             encode)
+from netsim.messages import COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode, encode
 from netsim.transport import Timer, Transport
 
 from .protocol import AgentProtocol, Committed

@@ -55,7 +55,7 @@ class AgentWorld(Protocol):
     def is_full(self, own: CandidateSet) -> bool:
         """Whether ``own`` is the full enumeration (so the origin alone describes it)."""
 
-    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, np.ndarray | None]:
+    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, Any]:
         """Message fields (``origin``, ``samples``) that let the successor rebuild ``own``."""
 
     def link_from(
@@ -168,7 +168,7 @@ class LatticeWorld:
     def is_full(self, own: CandidateSet) -> bool:
         return own.size == self.spec.n_paths and own.samples.shape[1] == self.spec.lookahead + 1 and own.size > 1
 
-    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, np.ndarray | None]:
+    def describe(self, position: np.ndarray, own: CandidateSet) -> dict[str, Any]:
         origin = np.array([float(self._x(position))])
         if self.is_full(own):
             return {"origin": origin, "samples": None}
