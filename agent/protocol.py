@@ -412,7 +412,9 @@ class AgentProtocol:
     def _dispatch(self, msg: Message, now: float) -> list[Output]:
         """A first copy of a message of the current stage, past the reliability layer."""
         st = self.st
-        assert st is not None
+        if st is None:  # rejoined before this stage's end: it was never this process's to plan
+            self.counters["stale"] += 1
+            return []
         carried = getattr(msg, "contingency", None) if msg.KIND in _CARRIES_CONTINGENCY else None
         if carried is not None:
             self.links.learn(msg.sender, msg.stage + 1, carried, self.contingency)

@@ -75,3 +75,18 @@ def test_a_restarted_agent_waits_for_rejoin_then_senses_its_link() -> None:
     [c] = p.tick(0.25)  # probe time: the link is down, and this agent alone flies its contingency
     assert p.phase is Phase.COMMITTED and c.contingency
     assert (c.left_link, c.right_link) == (LinkStatus.DOWN, LinkStatus.NONE)
+
+
+def test_a_rejoined_agent_drops_what_is_left_of_the_stage_before() -> None:
+    """Restarted and rejoined for stage 3, an agent still hears its neighbours' stage-2
+    traffic: it is stale, not a crash."""
+    from netsim.messages import ChainBackward
+
+    spec = LatticeSpec(controls=(-1, 0, 1), lookahead=2, min_separation=1, max_separation=4)
+    world = LatticeWorld(spec, LatticeSensor(np.zeros((8, 12)), 0, spec))
+    p = AgentProtocol(index=1, n_agents=3, algorithm="optimal", world=world, position=np.array([5.0]),
+                      mission="m", synced=False)
+    assert p.rejoin(3, np.array([5.0]), np.full((2, 1), 5.0))
+    late = ChainBackward(mission="m", sender=2, recipient=1, stage=2, seq=7, choice=0)
+    assert [o for o in p.receive(late, 0.0) if isinstance(o, Committed)] == []
+    assert p.counters["stale"] == 1
