@@ -13,10 +13,9 @@ from typing import Any
 from planners.plane.world import PlaneWorld, PlaneWorldError, random_world, world_from_mapping
 
 from .errors import ScenarioError
-from .loader import Scenario
 from .validate import Table
 
-__all__ = ["EXPLICIT_KEYS", "SETTING_KEYS", "RANDOM_KEYS", "check_plane_keys", "plane_world_from_table", "load_plane_world"]
+__all__ = ["EXPLICIT_KEYS", "SETTING_KEYS", "RANDOM_KEYS", "check_plane_keys", "plane_world_from_table"]
 
 #: Keys of an explicit ``[plane]`` world (besides :data:`SETTING_KEYS`).
 EXPLICIT_KEYS: tuple[str, ...] = ("area", "threats", "threat_radii", "targets", "starts", "goals")
@@ -131,19 +130,3 @@ def plane_world_from_table(data: Mapping[str, Any], source: str = "<plane>") -> 
         return random_world(seed, **kwargs, **settings)
     except PlaneWorldError as exc:
         raise _world_error(exc, source, keys) from exc
-
-
-def load_plane_world(scenario: Scenario) -> PlaneWorld:
-    """The :class:`PlaneWorld` of a loaded plane scenario (``scenario.world == "plane"``).
-
-    Raises
-    ------
-    ScenarioError
-        Not a plane scenario, or the ``[plane]`` table is invalid (see
-        :func:`plane_world_from_table`).
-    """
-    if scenario.world != "plane" or "plane" not in scenario.tables:
-        raise ScenarioError(
-            f"expected a plane scenario (a [plane] table), this is a {scenario.world} one", source=scenario.source
-        )
-    return plane_world_from_table(scenario.tables["plane"], scenario.source)

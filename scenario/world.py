@@ -36,8 +36,8 @@ if TYPE_CHECKING:
     from planners.plane.candidates import VehicleCandidates
     from planners.plane.world import PlaneWorld
 
-__all__ = ["WorldKind", "Metric", "TeamWorld", "LatticeTeam", "PlaneTeam", "team_world", "hold", "lattice_roll",
-           "plane_contingency"]
+__all__ = ["WorldKind", "Metric", "TeamWorld", "LatticeTeam", "PlaneTeam", "team_world", "load_plane_world", "hold",
+           "lattice_roll", "plane_contingency"]
 
 
 class WorldKind(enum.StrEnum):
@@ -221,6 +221,24 @@ class PlaneTeam(TeamWorld):
         return np.asarray(path, dtype=np.float64).copy()
 
 
+def load_plane_world(scenario: Scenario) -> PlaneWorld:
+    """The :class:`PlaneWorld` of a loaded plane scenario (``scenario.world == "plane"``).
+
+    Raises
+    ------
+    ScenarioError
+        Not a plane scenario, or the ``[plane]`` table is invalid (see
+        :func:`plane_world_from_table`).
+    """
+    if scenario.world != "plane" or "plane" not in scenario.tables:
+        raise ScenarioError(
+            f"expected a plane scenario (a [plane] table), this is a {scenario.world} one", source=scenario.source
+        )
+    from .plane import plane_world_from_table
+
+    return plane_world_from_table(scenario.tables["plane"], scenario.source)
+
+
 def team_world(scenario: Scenario) -> TeamWorld:
     """The world adapter of a loaded scenario (either world).
 
@@ -230,8 +248,6 @@ def team_world(scenario: Scenario) -> TeamWorld:
         A plane scenario whose ``[plane]`` table is invalid.
     """
     if scenario.world == WorldKind.PLANE:
-        from .plane import load_plane_world
-
         return PlaneTeam.of(load_plane_world(scenario), source=scenario.source)
     team, lattice, mission = scenario.team, scenario.lattice, scenario.mission
     if team is None or lattice is None or mission is None:

@@ -3,7 +3,7 @@
 Look-ahead ``L = 1``: one decision is a whole waypoint path, so "simulating" a plane
 scenario is a single planning step.  The pipeline is
 
-1. :func:`scenario.plane.load_plane_world` reads the scenario's ``[plane]`` table (``docs/plane.md``)
+1. :func:`scenario.world.load_plane_world` reads the scenario's ``[plane]`` table (``docs/plane.md``)
    into a :class:`~planners.plane.world.PlaneWorld`;
 2. :func:`~planners.plane.candidates.team_candidates` builds every UAV's k best Voronoi
    paths (the decision set), sampled at common instants under the uniform front;

@@ -185,7 +185,7 @@ def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, lab
 def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
     # Imported here: the plane world pulls in scipy and networkx, which lattice runs never need.
     from coordinator.central.plane import format_plane, simulate_plane, write_problem
-    from scenario.plane import load_plane_world
+    from scenario.world import load_plane_world
 
     if args.stages is not None:
         raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
@@ -219,10 +219,8 @@ def _run_demo(args: argparse.Namespace) -> int:
     else:
         print(output.format_demo(scenario, results))
         if missions:
-            from coordinator.cli.mission_commands import format_mission_row
-
             print("\nThe same team as separate OS processes (one per UAV, plus the netsim), over Zenoh:")
-            for line in format_mission_row(missions):
+            for line in output.format_mission_row(missions):
                 print(line)
     return 0
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import statistics
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +17,9 @@ from coordinator.central.lattice import SimulationResult
 from planners import Plan
 from scenario import LatticeField, Scenario
 from scenario.problems import LatticeProblem, Problem
+
+if TYPE_CHECKING:
+    from coordinator.mission import MissionReport, PlaneMissionReport
 
 __all__ = [
     "dumps",
@@ -27,6 +30,9 @@ __all__ = [
     "format_comparison",
     "format_demo",
     "render_map",
+    "format_mission",
+    "format_plane_mission",
+    "format_mission_row",
 ]
 
 
@@ -213,4 +219,81 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
             f"Flight of the {best} team (row 0 at the bottom; + opportunity, - hazard, digits: UAVs 0..{team.n_vehicles - 1}):",
             render_map(field, results[best].trajectory),
         ]
+    return "\n".join(lines)
+
+
+def format_mission(result: MissionReport) -> str:
+    """A readable summary of a mission and its comparison with the centralised run."""
+    j = result.to_json()
+    msgs = j["messages"]["totals"]
+    lat = [x for x in j["stage_latency_s"] if x is not None]
+    cen = j["centralised"]
+    lines = [
+        f"mission {j['mission']}: {j['algorithm']} over {j['transport']}, {j['stages']} stages, "
+        f"{len(j['trajectory'][0])} UAVs",
+        "",
+        table(
+            ["run", "team return", "median stage latency"],
+            [
+                ["decentralised", f"{j['team_return']:.4g}", f"{1e3 * sorted(lat)[len(lat) // 2]:.2f} ms" if lat else "-"],
+                ["centralised", f"{cen['team_return']:.4g}",
+                 f"{1e3 * sorted(cen['plan_time_s'])[len(cen['plan_time_s']) // 2]:.2f} ms (planning)"],
+            ],
+        ),
+        "",
+        "matches centralised: " + ("yes, at every stage" if j["matches_centralised"]
+                                   else f"NO, first divergence at stage {j['first_divergence']}"),
+        f"radio: {msgs['sent']} sent, {msgs['delivered']} delivered, {msgs['dropped_range']} dropped (range), "
+        f"{msgs['dropped_fault']} dropped (faults), {msgs['bytes']} bytes",
+    ]
+    if j["faults"]["applied"] or j["faults"]["coordinator"]:
+        lines.append(f"faults: {len(j['faults']['applied'])} radio fault events, "
+                     f"{len(j['faults']['coordinator'])} process events")
+    lines.append(f"separation violations: {len(j['violations'])}"
+                 + ("" if not j["violations"] else
+                    " (first: stage {stage}, UAVs {pair}: {cause})".format(**j["violations"][0])))
+    cmp = j["comparison"]
+    if cmp["team_return_ratio"] is not None:
+        lines.append(f"team return vs fault-free centralised: {cmp['team_return_ratio']:.3f}; "
+                     f"{len(cmp['plan_differences'])} stages planned differently from the same state")
+    if j["contingency_stages"]:
+        lines.append("contingency flown: " + ", ".join(f"UAV {a} at stages {s}" for a, s in j["contingency_stages"].items()))
+    if j["processes"].get("netsim"):
+        lines.append(f"processes: netsim pid {j['processes']['netsim']}, agents {j['processes']['agents']}; "
+                     f"startup {j['startup_s']:.2f} s")
+    return "\n".join(lines)
+
+
+def format_mission_row(missions: dict) -> list[str]:
+    """One table row per protocol: match, latency, radio traffic."""
+    rows = []
+    for alg, m in missions.items():
+        j = m.to_json()
+        lat = sorted(x for x in j["stage_latency_s"] if x is not None)
+        msgs = j["messages"]["totals"]
+        rows.append([
+            alg, "yes" if j["matches_centralised"] else f"no (stage {j['first_divergence']})",
+            f"{1e3 * lat[len(lat) // 2]:.1f}" if lat else "-", str(msgs["sent"] // max(1, j["stages"])),
+            str(len(j["violations"])), f"{j['startup_s']:.1f}",
+        ])
+    return table(["protocol", "matches centralised", "median ms/stage", "radio msgs/stage", "violations",
+                  "startup s"], rows).splitlines()
+
+
+def format_plane_mission(report: PlaneMissionReport) -> str:
+    """A readable summary of a plane mission."""
+    j = report.to_json()
+    cen = j["centralised"]
+    lines = [
+        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {len(j['choices'])} UAVs, one decision each",
+        f"decentralised choices: {j['choices']}",
+        f"centralised choices:   {cen['choices'] if cen else 'no feasible plan'}",
+        "matches centralised: " + ("yes" if j["matches_centralised"] else "NO"),
+    ]
+    if cen:
+        lines.append(f"team targets {cen['team_targets']}, total length {cen['total_length_km']:.2f} km")
+    m = j["messages"]["totals"]
+    lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['bytes']} bytes")
+    if j["stage_latency_s"] is not None:
+        lines.append(f"latency {1e3 * j['stage_latency_s']:.1f} ms; startup {j['startup_s']:.2f} s")
     return "\n".join(lines)

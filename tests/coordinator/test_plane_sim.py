@@ -26,7 +26,8 @@ from planners.plane.returns import LENGTH_BASE
 from planners.plane.world import random_world
 from scenario import load_scenario
 from scenario.errors import ScenarioError
-from scenario.plane import load_plane_world, plane_world_from_table
+from scenario.plane import plane_world_from_table
+from scenario.world import load_plane_world
 from scenario.problems import load_problem, parse_problem, solve
 
 pytestmark = pytest.mark.unit
