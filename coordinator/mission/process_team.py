@@ -56,6 +56,8 @@ class ZenohTeam:
         self._transport: Any = None
         self._t0 = time.monotonic()
         self._registered = False
+        self._connect_timeout_s = 60.0
+        self._hellos: dict[int, int] = {}
 
     def start(self, setup: TeamSetup) -> None:
         self.n = setup.world.n_vehicles
@@ -70,8 +72,6 @@ class ZenohTeam:
         except NetsimError as exc:
             raise LaunchError(f"cannot reach the netsim at {self.endpoint}: {exc}") from exc
         return self._transport
-
-    _connect_timeout_s = 60.0
 
     def grace_s(self, budget_s: float) -> float:
         return max(0.5, budget_s * 0.5)
@@ -127,8 +127,7 @@ class ZenohTeam:
         return [{"rejected": clock.agent_rejected.get(i, {})} for i in range(self.n)]
 
     def processes(self) -> dict[str, Any]:
-        hellos = getattr(self, "_hellos", {})
-        return {"netsim": None, "agents": [hellos.get(i) for i in range(self.n)], "restarted": [],
+        return {"netsim": None, "agents": [self._hellos.get(i) for i in range(self.n)], "restarted": [],
                 "endpoint": self.endpoint}
 
     def close(self) -> None:
