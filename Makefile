@@ -23,9 +23,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
-# No real processes: unit tests and in-memory missions.
+# No real processes: unit tests and in-memory missions, a tenth of each property test's examples,
+# on both cores.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "unit or memory"
+	COOPSEARCH_TEST_SCALE=0.1 $(BIN)/python -m pytest -m "unit or memory" -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _scale import examples
 
 from coordinator.mission.memory_team import run_lattice_memory_mission
 from planners import FieldWindow, LatticeSpec, plan_lattice_with_fallback
@@ -59,7 +60,7 @@ def centralised(spec, field, pos, algorithm, stages):
 @pytest.mark.parametrize("block", range(4))
 def test_decentralised_equals_centralised(algorithm: str, block: int) -> None:
     fallbacks = 0
-    for seed in range(block * 55, (block + 1) * 55):  # 220 scenarios per protocol
+    for seed in range(block * 55, block * 55 + examples(55)):  # 220 scenarios per protocol
         spec, field, pos, stages = random_mission(seed)
         result = run_lattice_memory_mission(
             spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm,
@@ -113,7 +114,7 @@ def test_links_are_probed_while_the_previous_stage_ends(algorithm: str) -> None:
     virtual time). Stage 0 has nothing to probe early with and pays the beacon round trip."""
     latency = 1e-3  # of each leg: a hop (sender, router, recipient) takes two
     hop = 2 * latency
-    for seed in range(12):
+    for seed in range(examples(12)):
         spec, field, pos, stages = random_mission(seed)
         n = pos.shape[0]
         if n < 3:
@@ -134,7 +135,7 @@ def test_a_fault_free_mission_wakes_no_timer(algorithm: str) -> None:
     """Retransmissions, probe times and deadlines are armed for what may go wrong; when nothing
     does, every message is acknowledged and every link decided first, so the one timer each
     runner keeps (at the protocol's next_wake) never fires, and none is left armed."""
-    for seed in range(20):
+    for seed in range(examples(20)):
         spec, field, pos, stages = random_mission(seed)
         result = run_lattice_memory_mission(
             spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm,
@@ -152,7 +153,7 @@ def test_uneven_delivery_changes_neither_plans_nor_message_counts(algorithm: str
     radio messages of every stage, equal those of even delivery."""
     latency = 1e-3
     held = 0
-    for seed in range(40):
+    for seed in range(examples(40)):
         spec, field, pos, stages = random_mission(seed)
         kw = dict(spec=spec, field=field, x_min=0, positions=pos, algorithm=algorithm, stages=stages,
                   comm_range=spec.max_separation, latency_s=latency, seed=seed,
@@ -184,7 +185,7 @@ def test_an_answer_slower_than_the_retransmission_interval_is_acked_in_time(algo
     then goes after half the interval instead, so nothing is retransmitted; every deferred
     Ack is one more than the fault-free count, and the plans stay the centralised ones."""
     deferred = 0
-    for seed in range(30):
+    for seed in range(examples(30)):
         spec, field, pos, stages = random_mission(seed)
         n = pos.shape[0]
         result = run_lattice_memory_mission(

@@ -27,8 +27,8 @@ from planners.plane.world import random_world
 from scenario import load_scenario
 from scenario.errors import ScenarioError
 from scenario.plane import plane_world_from_table
-from scenario.world import load_plane_world
 from scenario.problems import load_problem, parse_problem, solve
+from scenario.world import load_plane_world
 
 pytestmark = pytest.mark.unit
 

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from _faults_common import random_field, write_faults, write_scenario
+
 from planners import LatticeSpec
 
 #: The child modules a mission spawns (what a stray process would be running).

@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from _process_common import MissionRun, coopsearch, lattice_files
-from coordinator.mission import registry
+
 from coordinator.cli.app import main
 from coordinator.cli.fault_commands import build_command, current_stage
+from coordinator.mission import registry
 
 pytestmark = pytest.mark.processes
 

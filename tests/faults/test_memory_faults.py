@@ -22,20 +22,37 @@ from collections import Counter, defaultdict, deque
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, note, settings, strategies as st
+from _faults_common import (
+    MEASURED,
+    STAGES_FLOWN,
+    TALLY,
+    Case,
+    bad_steps,
+    band_violations,
+    crashed_at,
+    explain_stage,
+    late_stages,
+    lattice_case,
+    lossy_schedule,
+    run_instrumented,
+    safe_schedule,
+    verdict_counts,
+    write_faults,
+    write_scenario,
+)
+from _scale import examples
+from hypothesis import HealthCheck, given, note, settings
+from hypothesis import strategies as st
 
-from _faults_common import (MEASURED, STAGES_FLOWN, TALLY, Case, band_violations, bad_steps, crashed_at, explain_stage, lattice_case,
-                            late_stages, lossy_schedule, run_instrumented, safe_schedule, verdict_counts,
-                            write_faults, write_scenario)
-from coordinator.mission.analysis import segments
 from coordinator.mission import Flight, MemoryTeam, run_lattice_memory_mission
+from coordinator.mission.analysis import segments
 from netsim.faults import FaultSchedule, fault_from_dict
 from planners import LatticeSpec
 
 pytestmark = pytest.mark.memory
 
 BUDGET_S = 1.0
-MIN_TOTAL_STAGES = 5000
+MIN_TOTAL_STAGES = examples(5000)
 
 PROPERTY = settings(deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow,
                                                                              HealthCheck.data_too_large])
@@ -75,7 +92,7 @@ def _tally(name: str, case: Case, r: Flight, violations: list) -> None:
 # --------------------------------------------------------------------------- safe class
 
 
-@settings(PROPERTY, max_examples=480)
+@settings(PROPERTY, max_examples=examples(480))
 @given(lattice_case(faults=safe_schedule, short_range=True))
 def test_safe_class_never_leaves_the_band(case: Case) -> None:
     r = _fly(case)
@@ -100,7 +117,7 @@ def test_safe_class_never_leaves_the_band(case: Case) -> None:
 # --------------------------------------------------------------------------- lossy: measured
 
 
-@settings(PROPERTY, max_examples=200)
+@settings(PROPERTY, max_examples=examples(200))
 @given(lattice_case(faults=lossy_schedule))
 def test_lossy_schedules_are_measured(case: Case) -> None:
     r = _fly(case)
@@ -115,7 +132,7 @@ def test_lossy_schedules_are_measured(case: Case) -> None:
         MEASURED.append(("lossy schedules", case.repro(), seen))
 
 
-@settings(PROPERTY, max_examples=40)
+@settings(PROPERTY, max_examples=examples(40))
 @given(lattice_case(stages=(8, 16)), st.floats(0.05, 0.5))
 def test_uniform_random_loss_is_measured(case: Case, p: float) -> None:
     """Global loss only, the benchmark's setting at smaller scale."""
@@ -132,7 +149,7 @@ def _any_schedule(n: int, stages: int, spec: LatticeSpec) -> st.SearchStrategy:
     return st.one_of(safe_schedule(n, stages, spec), lossy_schedule(n, stages, spec))
 
 
-@settings(PROPERTY, max_examples=50)
+@settings(PROPERTY, max_examples=examples(50))
 @given(lattice_case(faults=_any_schedule, stages=(3, 10), short_range=True))
 def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None:
     note(case.repro())
@@ -191,7 +208,7 @@ def test_counts_equal_what_the_link_model_and_the_agents_saw(case: Case) -> None
     assert sum(copies.values()) == sum(c["copies"] for c in per_stage.values())
 
 
-@settings(PROPERTY, max_examples=12)
+@settings(PROPERTY, max_examples=examples(12))
 @given(lattice_case(faults=_any_schedule, stages=(3, 8)))
 def test_mission_report_counts_what_the_link_model_did(tmp_path_factory: pytest.TempPathFactory,
                                                        case: Case) -> None:

@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from _process_common import MissionRun, gaps_ok, lattice_files
 
 pytestmark = pytest.mark.processes

@@ -7,7 +7,8 @@ round-trip and fuzz tests without writing a strategy for it.
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import assume, strategies as st
+from hypothesis import assume
+from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from netsim import messages as m

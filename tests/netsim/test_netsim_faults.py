@@ -8,8 +8,19 @@ import tomllib
 import pytest
 
 from netsim.errors import FaultError
-from netsim.faults import (BurstLoss, Crash, Delay, Duplicate, FaultSchedule, LinkDown, Loss,
-                           Partition, Reorder, Window, fault_from_dict)
+from netsim.faults import (
+    BurstLoss,
+    Crash,
+    Delay,
+    Duplicate,
+    FaultSchedule,
+    LinkDown,
+    Loss,
+    Partition,
+    Reorder,
+    Window,
+    fault_from_dict,
+)
 
 pytestmark = pytest.mark.unit
 

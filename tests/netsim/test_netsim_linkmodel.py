@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from _scale import examples
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from netsim.errors import NetsimError
-from netsim.faults import (BurstLoss, Delay, Duplicate, FaultSchedule, LinkDown, Loss,
-                           Partition, Reorder, Window)
+from netsim.faults import BurstLoss, Delay, Duplicate, FaultSchedule, LinkDown, Loss, Partition, Reorder, Window
 from netsim.linkmodel import COUNTERS, LinkModel
 
 pytestmark = pytest.mark.unit
@@ -160,7 +161,7 @@ def test_determinism_and_independent_link_substreams():
     assert [v for l, v in _fates(e, [(0, 1)])] != only
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 5),
                           st.integers(0, 100)), max_size=60),
        st.floats(0, 1), st.floats(0, 1), st.integers(0, 2**32))

@@ -7,7 +7,9 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from _scale import examples
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from netsim import messages as m
 from netsim.errors import TransportError
@@ -342,7 +344,7 @@ _fault = st.one_of(
 )
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.lists(_fault, max_size=5), st.integers(0, 2**31),
        st.lists(st.tuples(st.integers(0, 3), st.integers(0, 3), st.integers(0, 5)),
                 min_size=1, max_size=80))

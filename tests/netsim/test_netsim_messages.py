@@ -7,16 +7,18 @@ import os
 import msgpack
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 from _netsim_strategies import messages
+from _scale import examples
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from netsim import messages as m
 from netsim.errors import MessageError, NetsimError
 
 pytestmark = pytest.mark.unit
 
 KEY = bytes(range(32))
-FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _commit(**kw):
@@ -33,7 +35,7 @@ def test_every_kind_is_registered():
         "fault_command"}
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(400), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(messages())
 def test_round_trip_every_kind(msg):
     data = m.encode(msg)

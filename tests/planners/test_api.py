@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _scale import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -71,7 +72,7 @@ def test_every_algorithm_seeded(ref, seed: int) -> None:
     check_all_algorithms(ref, ref.random_case(seed, n, lookahead))
 
 
-@settings(max_examples=250, deadline=None)
+@settings(max_examples=examples(250), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 3), lookahead=st.integers(1, 3))
 def test_every_algorithm_hypothesis(ref, seed: int, n: int, lookahead: int) -> None:
     check_all_algorithms(ref, ref.random_case(seed, n, lookahead))

@@ -11,6 +11,7 @@ import itertools
 
 import numpy as np
 import pytest
+from _scale import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -51,7 +52,7 @@ def test_best_paths_equal_reference(ref, seed: int) -> None:
     check_best_paths(ref, ref.random_case(3000 + seed, 1 + seed % 4, 1 + (seed // 4) % 3))
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 4), lookahead=st.integers(1, 3))
 def test_best_paths_equal_reference_hypothesis(ref, seed: int, n: int, lookahead: int) -> None:
     check_best_paths(ref, ref.random_case(seed, n, lookahead))

@@ -4,11 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _scale import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners import CandidateSet, ChainProblem, InfeasibleError, PairSet, ProblemError, explicit_problem
-from planners import is_feasible, team_return
+from planners import (
+    CandidateSet,
+    ChainProblem,
+    InfeasibleError,
+    PairSet,
+    ProblemError,
+    explicit_problem,
+    is_feasible,
+    team_return,
+)
 from planners.best_leader import best_leader
 from planners.best_paths import optimal_best_path
 from planners.candidates import pairs_from_samples, separation_ok
@@ -183,7 +192,7 @@ def test_explicit_problems(ref, seed: int, metric: str) -> None:
     check_explicit(ref, seed, 1 + seed % 4, metric)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 4), metric=st.sampled_from(["lateral", "euclidean"]))
 def test_explicit_problems_hypothesis(ref, seed: int, n: int, metric: str) -> None:
     check_explicit(ref, seed, n, metric)

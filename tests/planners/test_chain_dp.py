@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _scale import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -40,7 +41,7 @@ def test_exact_equals_enumeration(ref, seed: int) -> None:
     check_exact(ref, ref.random_case(1000 + seed, 1 + seed % 3, 1 + (seed // 3) % 3))
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 3), lookahead=st.integers(1, 3))
 def test_exact_equals_enumeration_hypothesis(ref, seed: int, n: int, lookahead: int) -> None:
     check_exact(ref, ref.random_case(seed, n, lookahead))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _scale import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -57,7 +58,7 @@ def test_best_myopic_paths_equal_enumeration(ref, seed: int) -> None:
     check_myopic(ref, ref.random_case(seed, 1, 1 + seed % 5))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), lookahead=st.integers(1, 5))
 def test_best_myopic_paths_equal_enumeration_hypothesis(ref, seed: int, lookahead: int) -> None:
     check_myopic(ref, ref.random_case(seed, 1, lookahead))
@@ -94,7 +95,7 @@ def test_best_constrained_paths_equal_enumeration(ref, seed: int) -> None:
     check_constrained(ref, case, np.random.default_rng(seed))
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), lookahead=st.integers(1, 4))
 def test_best_constrained_paths_equal_enumeration_hypothesis(ref, seed: int, lookahead: int) -> None:
     check_constrained(ref, ref.random_case(seed, 2, lookahead), np.random.default_rng(seed))

@@ -22,23 +22,35 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, assume, given, settings, strategies as st
+from _scale import examples
+from _security_harness import (
+    AGENT_INBOUND_KINDS,
+    KEY,
+    MISSION,
+    POSITIONS,
+    SPEC,
+    WRONG_KEY,
+    FakeTransport,
+    Team,
+    hostile_message,
+    make_agent,
+    mutate_bytes,
+    total,
+)
+from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import strategies as st
 
 from coordinator.mission.stage_clock import StageClock
-from scenario.world import LatticeTeam
 from netsim import messages as m
+from netsim.core import NetsimCore
 from netsim.errors import MessageError
 from netsim.linkmodel import LinkModel
-from netsim.core import NetsimCore
 from netsim.transport import Node
-
-from _security_harness import (AGENT_INBOUND_KINDS, KEY, MISSION, POSITIONS, SPEC, WRONG_KEY,
-                               FakeTransport, Team, hostile_message, make_agent, mutate_bytes,
-                               total)
+from scenario.world import LatticeTeam
 
 pytestmark = pytest.mark.unit
 
-FUZZ = settings(max_examples=150, deadline=None,
+FUZZ = settings(max_examples=examples(150), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 ALGORITHMS = ("optimal", "best-paths", "best-leader")
 
@@ -180,7 +192,7 @@ def test_agent_authentic_nonsense_never_crashes(phase: int, algorithm: str,
 
 # An xfail(strict) fuzzer must find its bug on every run (derandomize), and quickly (no
 # shrinking: the reproducer below is already minimal).
-@settings(FUZZ, max_examples=80, derandomize=True, report_multiple_bugs=False,
+@settings(FUZZ, max_examples=examples(80), derandomize=True, report_multiple_bugs=False,
           phases=[Phase.explicit, Phase.reuse, Phase.generate])
 @given(algorithm=st.sampled_from(ALGORITHMS),
        inputs=st.lists(hostile_message(frozenset({"stage_start", "shutdown", "rejoin"}),

@@ -20,12 +20,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from _security_procs import ROOT, HandMission, write_key
 
 from netsim import messages as m
 from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
-
-from _security_procs import ROOT, HandMission, write_key
 
 pytestmark = pytest.mark.processes
 

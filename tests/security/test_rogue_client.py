@@ -33,16 +33,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from _security_procs import ROOT, HandMission, Rogue, alive, write_key
 
 import coordinator.mission.flight as flight_mod
 from coordinator.mission import HandStartedTeam, run_lattice_memory_mission, run_mission
-from scenario import load_scenario
 from netsim import keys
 from netsim import messages as m
 from netsim.errors import TransportError
 from netsim.zenoh_transport import client_config, query_stats
-
-from _security_procs import ROOT, HandMission, Rogue, alive, write_key
+from scenario import load_scenario
 
 pytestmark = pytest.mark.processes
 
@@ -53,7 +52,7 @@ STAGES = 8
 class RecordingClock(flight_mod.StageClock):
     """The coordinator's stage clock, remembered so the test can read its rejections."""
 
-    instances: list["RecordingClock"] = []
+    instances: list[RecordingClock] = []
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

@@ -24,19 +24,19 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 import zenoh
+from _security_procs import ROOT, write_key
 
 from netsim import messages as m
 from netsim.errors import TransportError
 from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
-
-from _security_procs import ROOT, write_key
 
 pytestmark = pytest.mark.processes
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -71,7 +71,7 @@ def brute_cost(line, threats, lam, m=5) -> float:
     return total
 
 
-@lru_cache(maxsize=None)
+@cache
 def world_and_candidates(seed: int, radius: float = 0.0, lam: float = 0.5):
     w = random_world(seed, threat_radius=radius, n_threats=15 + seed % 16, n_targets=10 + seed % 11,
                      threat_weight=lam)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from matplotlib.path import Path as MplPath
 
 from coordinator.cli.plane_figure import footprint_path, plot_plane
 from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
-import pytest
 
 pytestmark = pytest.mark.unit
 
