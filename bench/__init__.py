@@ -21,6 +21,7 @@ BENCHMARKS: dict[str, str] = {
     "plane": "bench.plane",
     "distributed": "bench.distributed",
     "faults": "bench.faults",
+    "transport": "bench.transport",
 }
 
 
