@@ -6,7 +6,6 @@ import json
 import os
 import select
 import signal
-import statistics
 import subprocess
 import sys
 import textwrap
@@ -16,11 +15,15 @@ from pathlib import Path
 
 import pytest
 
+import netsim.zenoh_transport as zenoh_transport
+from netsim import keys
 from netsim import messages as m
 from netsim.errors import TransportError
 from netsim.memory import MemoryNetwork
 from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
+
+from _wait import wait_until
 
 MISSION = "ztest"
 ROOT = Path(__file__).resolve().parents[2]
@@ -90,6 +93,10 @@ class Client:
     def radio(self):
         return [m.decode(p) for ch, p in self.inbox if ch == "radio"]
 
+    def seqs(self):
+        """The ``seq`` of every radio message received, in arrival order."""
+        return [x.seq for x in self.radio()]
+
 
 def ack(src, dst, seq=0, stage=0, key=None):
     return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq,
@@ -103,34 +110,29 @@ def setup_team(endpoint, xs, key=None):
         agents[i].t.publish("telemetry", m.encode(
             m.Telemetry(mission=MISSION, sender=i, position=[float(x), 0.0]), key))
     # positions reach the netsim asynchronously (other sessions): wait until it knows them all
-    deadline = time.monotonic() + 5
-    while None in coord.t.query_stats()["positions"].values():
-        assert time.monotonic() < deadline, "telemetry did not reach the netsim"
-        time.sleep(0.01)
+    wait_until(lambda: None not in coord.t.query_stats()["positions"].values(), 5,
+               "the netsim to know every agent's position (telemetry)")
     return agents, coord
 
 
 def test_relay_routes_by_range_counts_and_rejects(relay):
     agents, coord = setup_team(relay.endpoint, [0, 1, 5])
     try:
-        coord.wait(lambda: sum(ch == "telemetry" for ch, _ in coord.inbox) == 3)
-        coord.wait(lambda: {("netsim", 0, True), ("agent", 2, True)} <= set(coord.peer_events))
+        # (the coordinator receives no telemetry: the netsim's positions above say it arrived)
+        assert coord.wait(lambda: {("netsim", 0, True), ("agent", 2, True)} <= set(coord.peer_events))
         agents[0].t.send_radio(1, ack(0, 1, seq=1))   # in range
         agents[0].t.send_radio(2, ack(0, 2, seq=2))   # out of range
         agents[1].t.send_radio(0, ack(1, 0, seq=3))
         assert agents[1].wait(lambda: agents[1].radio())
         assert agents[0].wait(lambda: agents[0].radio())
-        assert not agents[2].wait(lambda: agents[2].radio(), timeout=0.3)
-        assert [x.seq for x in agents[1].radio()] == [1]
+        assert agents[1].seqs() == [1] and agents[0].seqs() == [3]
         # a rogue publisher on the tx keys: garbage, and a forged sender
         s = agents[2].t.session
         s.put(f"coopsearch/{MISSION}/radio/tx/2", b"\x00garbage")
         s.put(f"coopsearch/{MISSION}/radio/tx/2", ack(0, 1))
         s.put(f"coopsearch/{MISSION}/telemetry/2", b"junk")
-        deadline = time.monotonic() + 5
-        while sum(coord.t.query_stats()["rejected"].values()) < 3:
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
+        wait_until(lambda: sum(coord.t.query_stats()["rejected"].values()) >= 3, 5,
+                   "the netsim to reject the rogue's three publications")
         st = coord.t.query_stats()
         assert st["totals"]["sent"] == 3 and st["totals"]["delivered"] == 2
         assert st["totals"]["dropped_range"] == 1 and st["totals"]["bytes"] > 0
@@ -153,6 +155,17 @@ def test_relay_routes_by_range_counts_and_rejects(relay):
             st["totals"], st["per_link"], st["per_stage"])
         with pytest.raises(TransportError):
             coord.t.send_radio(0, ack(0, 1))
+        # Nothing reached agent 2 (out of everyone's range): move it into agent 1's range and
+        # have agent 1 send it one message. The netsim publishes each inbox's copies in the
+        # order it routes them, so had it passed agent 2 the out-of-range copy (seq 2, routed
+        # long before), agent 2 would get that one first.
+        agents[2].t.publish("telemetry", m.encode(
+            m.Telemetry(mission=MISSION, sender=2, position=[2.0, 0.0])))
+        wait_until(lambda: coord.t.query_stats()["positions"]["2"] == [2.0, 0.0], 5,
+                   "the netsim to see agent 2 move")
+        agents[1].t.send_radio(2, ack(1, 2, seq=4))
+        assert agents[2].wait(lambda: agents[2].radio())
+        assert agents[2].seqs() == [4]
     finally:
         for c in agents + [coord]:
             c.t.close()
@@ -164,9 +177,8 @@ def test_stage_control_and_commit_channels(relay):
         coord.t.wait_for_peers([("agent", 0), ("agent", 2), ("netsim", 0)], timeout=10)
         # peers() lists every token, our own included; agent 1 may still be starting (and a
         # liveliness query may be slow on a loaded machine): ask until it is there.
-        t_end = time.monotonic() + 10.0
-        while not {("agent", 1), ("coordinator", 0)} <= (seen := coord.t.peers(timeout=2.0)):
-            assert time.monotonic() < t_end, seen
+        wait_until(lambda: {("agent", 1), ("coordinator", 0)} <= coord.t.peers(timeout=2.0), 10,
+                   lambda: f"agent 1 and our own token among the peers {sorted(coord.t.peers())}")
         with pytest.raises(TransportError, match="not alive"):
             coord.t.wait_for_peers([("agent", 7)], timeout=0.2)
         coord.t.publish("stage", m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR,
@@ -176,11 +188,14 @@ def test_stage_control_and_commit_channels(relay):
         agents[2].t.publish("commit", m.encode(m.Commit(mission=MISSION, sender=2, stage=1,
                                                         plan=[[2.0, 1.0]], contingency=False)))
         assert coord.wait(lambda: any(ch == "commit" for ch, _ in coord.inbox))
+        # Timers run by due time, whatever the machine's speed: the one due in an hour was
+        # scheduled first (were delays ignored, it would run first), the 50 ms one runs alone.
         fired = []
-        agents[0].t.call_later(0.05, lambda: fired.append(time.monotonic()))
-        t0 = time.monotonic()
+        hour = agents[0].t.call_later(3600.0, lambda: fired.append("hour"))
+        agents[0].t.call_later(0.05, lambda: fired.append("soon"))
         assert agents[0].wait(lambda: fired)
-        assert fired[0] - t0 >= 0.05
+        assert fired == ["soon"]
+        hour.cancel()
     finally:
         for c in agents + [coord]:
             c.t.close()
@@ -191,10 +206,11 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
     order; afterwards a message is handled as it arrives, on a thread of Zenoh's, with nobody
     polling; a timer due meanwhile waits for the handler; a handler's exception reaches the
     polling thread; run(until=...) returns once a handler made ``until`` true."""
-    entered, release = threading.Event(), threading.Event()
+    entered, polling = threading.Event(), threading.Event()
     calls: list[tuple[str, int, int]] = []
     overlaps: list[str] = []
     busy = [False]
+    main = threading.get_ident()
 
     def handler(channel: str, payload: bytes) -> None:
         seq = m.decode(payload).seq
@@ -205,9 +221,18 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
         calls.append(("msg", seq, threading.get_ident()))
         if seq == 3:
             entered.set()
-            release.wait(5.0)
-            time.sleep(0.05)  # still inside when the timer below is due
+            # Until the polling thread runs (and the timer below is due), then a slow
+            # handler: the scenario is a timer falling due while a handler runs, which must
+            # wait for it. (A sleep as the handler's work, not as synchronisation.)
+            if not polling.wait(5.0):
+                raise AssertionError("the polling thread never ran")
+            time.sleep(0.05)
         busy[0] = False
+
+    def four_calls() -> bool:
+        if threading.get_ident() == main:
+            polling.set()
+        return len(calls) == 4
 
     def timer() -> None:
         overlaps.extend(["timer"] if busy[0] else [])
@@ -215,26 +240,27 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
 
     sender = Client(relay.endpoint, Node.agent(0))
     inline = ZenohTransport(MISSION, Node.agent(1), relay.endpoint, handler, inline=True)
+    # A second subscriber to agent 1's inbox on the same session: says when a message has
+    # reached the inline transport's session (declared before the telemetry below, so routed
+    # once the netsim knows agent 1's position).
+    arrived: list[int] = []
+    probe = inline.session.declare_subscriber(keys.radio_rx(MISSION, 1),
+                                              lambda sample: arrived.append(1))
     try:
         for i, t in enumerate((sender.t, inline)):
             t.publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=i, position=[float(i), 0.0])))
-        deadline = time.monotonic() + 5
-        while None in list(sender.t.query_stats()["positions"].values())[:2]:
-            assert time.monotonic() < deadline, "telemetry did not reach the netsim"
-            time.sleep(0.01)
+        wait_until(lambda: None not in list(sender.t.query_stats()["positions"].values())[:2], 5,
+                   "the netsim to know both positions (telemetry)")
         sender.t.send_radio(1, ack(0, 1, seq=1))
         sender.t.send_radio(1, ack(0, 1, seq=2))
-        while sender.t.query_stats()["per_link"].get("0->1", {}).get("delivered", 0) < 2:
-            assert time.monotonic() < deadline + 5, "the relay did not deliver"
-            time.sleep(0.01)
-        time.sleep(0.2)
-        assert calls == []  # nobody has polled yet
-        assert inline.poll(0.0) == 2 and [c[:2] for c in calls] == [("msg", 1), ("msg", 2)]
+        wait_until(lambda: len(arrived) == 2, 10, "both messages to reach agent 1's session")
+        assert calls == []  # arrived, but nobody has polled yet
+        assert inline.run(until=lambda: len(calls) == 2, timeout=5.0)
+        assert [c[:2] for c in calls] == [("msg", 1), ("msg", 2)]
         sender.t.send_radio(1, ack(0, 1, seq=3))
         assert entered.wait(5.0), "an inline handler runs without anybody polling"
         inline.call_later(0.0, timer)  # due now, while the handler runs
-        release.set()
-        assert inline.run(until=lambda: len(calls) == 4, timeout=5.0)
+        assert inline.run(until=four_calls, timeout=5.0)
         assert [c[:2] for c in calls[2:]] == [("msg", 3), ("timer", -1)] and overlaps == []
         assert calls[2][2] != threading.get_ident() == calls[3][2]
         sender.t.send_radio(1, ack(0, 1, seq=4))
@@ -243,56 +269,71 @@ def test_inline_transport_handles_on_arrival_one_call_at_a_time(relay):
         with pytest.raises(ValueError, match="a bug"):
             inline.run(timeout=5.0)
     finally:
+        probe.undeclare()
         inline.close()
         sender.t.close()
 
 
-def test_relay_delay_fault_latency_and_live_fault(tmp_path, record_property):
+def test_relay_delay_fault_holds_copies_and_live_link_fault(tmp_path):
+    """A delay fault holds a copy back and releases it when due; a live link-down drops, a
+    live clear ends it. Judged by order and counters, not by the clock: the relay publishes
+    each inbox's copies in the order it routes them, so a copy it did not hold (or drop)
+    would reach the recipient before the ones sent after it. (The relay's round-trip time is
+    measured in ``make bench``, section transport.)"""
     r = start_relay(tmp_path, agents=2, comm_range=10, faults="""
         [[fault]]
         kind = "delay"
-        delay_s = 0.2
+        delay_s = 3600.0
         from_stage = 1
         until_stage = 2
+
+        [[fault]]
+        kind = "delay"
+        delay_s = 0.2
+        from_stage = 3
+        until_stage = 4
     """)
     agents, coord = setup_team(r.endpoint, [0, 1])
     try:
         a, b = agents
-        # round-trip latency through the relay (stage 0: no delay)
-        rtts = []
-        for k in range(300):
-            n = len(a.inbox)
-            t0 = time.perf_counter()
-            a.t.send_radio(1, ack(0, 1, seq=k))
-            assert b.wait(lambda: len(b.inbox) > k, 2)
-            b.t.send_radio(0, ack(1, 0, seq=k))
-            assert a.wait(lambda: len(a.inbox) > n, 2)
-            rtts.append(time.perf_counter() - t0)
-        rtt = statistics.median(rtts)
-        record_property("relay_rtt_median_s", rtt)
-        print(f"relay round trip (a -> b -> a, 2 radio messages): median {rtt * 1e3:.3f} ms, "
-              f"one-way ~{rtt * 5e2:.3f} ms")
-        assert rtt < 0.05
-        # stage 1 is delayed 0.2 s by the schedule
-        t0 = time.monotonic()
-        n = len(b.inbox)
-        a.t.send_radio(1, ack(0, 1, seq=999, stage=1))
-        assert b.wait(lambda: len(b.inbox) > n, 3)
-        assert time.monotonic() - t0 >= 0.2
-        # a live fault: link down, then cleared
-        coord.t.publish("fault", m.encode(m.FaultCommand(
-            mission=MISSION, sender=m.COORDINATOR, action="add",
-            argument=json.dumps({"kind": "link_down", "a": 0, "b": 1, "name": "cut"}))))
-        deadline = time.monotonic() + 5
-        while not coord.t.query_stats()["commands"]:
-            assert time.monotonic() < deadline
-            time.sleep(0.01)
-        n = len(b.inbox)
-        a.t.send_radio(1, ack(0, 1, seq=1000, stage=2))
-        assert not b.wait(lambda: len(b.inbox) > n, 0.3)
+        # stage 0, no fault: a round trip through the relay
+        a.t.send_radio(1, ack(0, 1, seq=0))
+        assert b.wait(lambda: b.seqs() == [0])
+        b.t.send_radio(0, ack(1, 0, seq=0))
+        assert a.wait(lambda: a.seqs() == [0])
+        # stage 1 is delayed an hour: held. Stage 0, sent after it, overtakes it.
+        a.t.send_radio(1, ack(0, 1, seq=1, stage=1))
+        a.t.send_radio(1, ack(0, 1, seq=2, stage=0))
+        assert b.wait(lambda: 2 in b.seqs())
+        assert b.seqs() == [0, 2]
         st = coord.t.query_stats()
-        assert st["totals"]["dropped_fault"] == 1 and st["totals"]["delayed"] == 1
-        assert ("link_down", "start") in [(e["kind"], e["event"]) for e in st["applied"]]
+        assert st["totals"]["delayed"] == 1 and st["relay"]["delayed_queued"] == 1
+        # stage 3 is delayed 0.2 s: held too (counted), then released by the relay itself
+        forwarded = st["relay"]["forwarded"]
+        a.t.send_radio(1, ack(0, 1, seq=3, stage=3))
+        assert b.wait(lambda: 3 in b.seqs())
+        assert b.seqs() == [0, 2, 3]
+        st = coord.t.query_stats()
+        assert st["totals"]["delayed"] == 2 and st["relay"]["delayed_queued"] == 1  # the hour's
+        assert st["relay"]["forwarded"] == forwarded + 1
+        # a live fault: link down, then cleared (each applied before the next message: the
+        # netsim's command log says so, and it routes under one lock)
+        for action, argument in (("add", json.dumps({"kind": "link_down", "a": 0, "b": 1, "name": "cut"})),
+                                 ("clear", "cut")):
+            done = len(coord.t.query_stats()["commands"])
+            coord.t.publish("fault", m.encode(m.FaultCommand(
+                mission=MISSION, sender=m.COORDINATOR, action=action, argument=argument)))
+            wait_until(lambda: len(coord.t.query_stats()["commands"]) > done, 5,
+                       f"the netsim to apply the {action} command")
+            a.t.send_radio(1, ack(0, 1, seq=4 if action == "add" else 5, stage=2))
+        assert b.wait(lambda: 5 in b.seqs())
+        assert b.seqs() == [0, 2, 3, 5]  # seq 4, sent while the link was down, is not
+        st = coord.t.query_stats()
+        assert [c.get("action") for c in st["commands"]] == ["add", "clear"], st["commands"]
+        assert st["totals"]["dropped_fault"] == 1 and st["totals"]["delayed"] == 2
+        assert st["per_link"]["0->1"]["dropped_fault"] == 1
+        assert [(e["kind"], e["event"]) for e in st["applied"] if e["kind"] == "link_down"] == [
+            ("link_down", "start"), ("link_down", "end")]
     finally:
         for c in agents + [coord]:
             c.t.close()
@@ -305,7 +346,7 @@ from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport
 t = ZenohTransport(sys.argv[1], Node.agent(int(sys.argv[3])), sys.argv[2], lambda c, p: None)
 print("UP", flush=True)
-time.sleep(60)
+time.sleep(60)  # alive (its token held) until the test SIGKILLs it
 """
 
 
@@ -319,10 +360,8 @@ def test_crash_is_seen_by_liveliness_and_sigterm_exits(tmp_path):
     try:
         assert child.stdout.readline() == b"UP\n"
         assert coord.wait(lambda: ("agent", 1, True) in coord.peer_events)
-        child.kill()  # SIGKILL: no goodbye
-        t0 = time.monotonic()
+        child.kill()  # SIGKILL: no goodbye (how soon it is seen: make bench, section transport)
         assert coord.wait(lambda: ("agent", 1, False) in coord.peer_events, 5)
-        print(f"SIGKILLed agent seen gone after {1e3 * (time.monotonic() - t0):.1f} ms")
         pid = r.proc.pid
         assert r.stop(signal.SIGTERM) == 0
         with pytest.raises(ProcessLookupError):
@@ -390,9 +429,34 @@ def test_port_in_use_exits_1(tmp_path):
         r.stop()
 
 
-def test_client_without_router_fails_fast():
-    t0 = time.monotonic()
+class _VirtualTime:
+    """Stands in for the ``time`` module of :mod:`netsim.zenoh_transport`: ``sleep`` advances
+    ``monotonic`` at once, so the retry loop runs on a clock the test controls."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def test_client_without_router_gives_up_after_connect_timeout(monkeypatch):
+    """No router: the client retries until connect_timeout has passed on its clock, then
+    raises; not before, not after."""
+    clock = _VirtualTime()
+    attempts: list[float] = []
+    real_open = zenoh_transport.zenoh.open
+
+    def counted_open(conf):
+        attempts.append(clock.now)
+        return real_open(conf)
+
+    monkeypatch.setattr(zenoh_transport, "time", clock)
+    monkeypatch.setattr(zenoh_transport.zenoh, "open", counted_open)
     with pytest.raises(TransportError, match="cannot open"):
         ZenohTransport(MISSION, Node.agent(0), f"tcp/127.0.0.1:{free_tcp_port()}",
                        lambda c, p: None, connect_timeout=0.3)
-    assert time.monotonic() - t0 < 5
+    assert len(attempts) >= 2 and attempts[-2] < 0.3 <= attempts[-1], attempts
