@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -281,9 +280,11 @@ def test_mission_clock_starts_at_first_stage_start():
     assert len(t.radio()) == 1
 
 
-def test_throughput(record_property):
-    """A chain round trip per stage (2 (N-1) radio messages) plus stage control, N = 7."""
-    n, stages = 7, 1000
+def test_chain_round_trips_every_stage():
+    """A chain round trip per stage (2 (N-1) radio messages) plus stage control, N = 7: every
+    message delivered, each link once each way a stage. (How fast: ``make bench``, section
+    transport.)"""
+    n, stages = 7, 100
     t = Team(list(range(n)), comm_range=1.0)
     agents, coord = t.agents, t.coord
     msgs = [[ack(a, b, 0, 0) for b in range(n)] for a in range(n)]
@@ -305,19 +306,16 @@ def test_throughput(record_property):
         a._handler = on_agent(i)
     stage_msgs = [m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR, stage=k,
                                         deadline_s=1.0)) for k in range(stages)]
-    t0 = time.perf_counter()
     for k in range(stages):
+        before = t.net.stats()["totals"]["delivered"]
         coord.publish("stage", stage_msgs[k])
         t.net.run_until_idle()
-    dt = time.perf_counter() - t0
+        assert t.net.stats()["totals"]["delivered"] - before == 2 * (n - 1), k
     s = t.net.stats()
-    assert s["totals"]["delivered"] == stages * 2 * (n - 1)
-    rate = s["totals"]["sent"] / dt
-    record_property("radio_msgs_per_s", rate)
-    record_property("stages_per_s", stages / dt)
-    print(f"memory network: {rate:,.0f} radio msgs/s, {stages / dt:,.0f} stages/s "
-          f"({t.net.events / dt:,.0f} events/s)")
-    assert stages / dt > 200  # generous floor for slow CI machines
+    assert s["totals"]["sent"] == s["totals"]["delivered"] == stages * 2 * (n - 1)
+    # the chain: out along 0 -> 1 -> ... -> N-1 and back, once per stage, on every link
+    assert {k: v["delivered"] for k, v in s["per_link"].items()} == {
+        **{f"{i}->{i + 1}": stages for i in range(n - 1)}, **{f"{i + 1}->{i}": stages for i in range(n - 1)}}
 
 
 _link = st.one_of(st.just({}), st.tuples(st.integers(0, 3), st.integers(0, 3)).filter(
