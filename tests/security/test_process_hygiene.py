@@ -27,7 +27,7 @@ from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
 from _security_procs import ROOT, HandMission, write_key
 
-EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
+EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 
 
 def test_relay_exits_0_on_sigterm_with_watch_stdin() -> None:

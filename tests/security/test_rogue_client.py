@@ -44,7 +44,7 @@ from netsim.zenoh_transport import client_config, query_stats
 
 from _security_procs import ROOT, HandMission, Rogue, alive, write_key
 
-EXAMPLE1 = ROOT / "coordinator" / "scenarios" / "example1.toml"
+EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 STAGES = 8
 
 
