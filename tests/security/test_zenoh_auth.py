@@ -9,7 +9,8 @@ the shipped example files in ``deploy/zenoh/`` (TLS ones with certificates made 
 
 * right password: the client connects and a radio message goes agent -> netsim -> agent;
 * wrong password, unknown user, no credentials: the session is refused at once
-  (``TransportError: cannot open zenoh session: Unable to connect ...``);
+  (``TransportError: cannot open zenoh session: Unable to connect ...``): by the router, on
+  the one attempt, not by a timeout running out;
 * TLS: a client trusting the CA connects over ``tls/``, one without the CA or over ``tcp/``
   is refused; mutual TLS refuses a client without a certificate.
 """
@@ -23,7 +24,7 @@ import select
 import shutil
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -37,6 +38,7 @@ from netsim.transport import Node
 from netsim.zenoh_transport import ZenohTransport, free_tcp_port
 
 from _security_procs import ROOT, write_key
+from _wait import wait_until
 
 DEPLOY = ROOT / "deploy" / "zenoh"
 MISSION = "auth"
@@ -115,10 +117,8 @@ def exchange(endpoint: str, config: Path | None, key: bytes | None = None) -> di
         for i, t in enumerate((a0, a1)):
             t.publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=i,
                                                         position=np.array([float(i)])), key))
-        deadline = time.monotonic() + 5
-        while None in coord.query_stats()["positions"].values():
-            assert time.monotonic() < deadline, "telemetry did not reach the netsim"
-            time.sleep(0.02)
+        wait_until(lambda: None not in coord.query_stats()["positions"].values(), 5,
+                   "the netsim to know both positions (telemetry)")
         before = coord.query_stats()["totals"]["delivered"]
         msg = m.Ack(mission=MISSION, sender=0, recipient=1, stage=0, seq=1, acked_seq=0)
         a0.send_radio(1, m.encode(msg, key))
@@ -132,14 +132,40 @@ def exchange(endpoint: str, config: Path | None, key: bytes | None = None) -> di
             t.close()
 
 
+#: How long a refused attempt may take before the test calls it hung (a bound on the wait
+#: only: a refusal comes at once, the timeouts it could otherwise end by are an hour).
+HUNG_S = 60.0
+
+
 def refused(endpoint: str, config: Path | None) -> str:
-    """Connect with ``config``; assert the session is refused quickly; return the error."""
-    t0 = time.monotonic()
-    with pytest.raises(TransportError, match="cannot open zenoh session") as info:
-        ZenohTransport(MISSION, Node.agent(0), endpoint, lambda ch, p: None,
-                       config_file=None if config is None else str(config), connect_timeout=0.5)
-    assert time.monotonic() - t0 < 5.0
-    return str(info.value)
+    """Connect once with ``config``; assert the router refuses the session; return the error.
+
+    Refused at once, not timed out: the client's Zenoh open timeout (the handshake's) is set
+    to an hour, and one attempt is made (``connect_timeout=0``), so only an active refusal
+    ends the attempt before :data:`HUNG_S`. (With the default 10 s timeout a router that
+    ignored the client would fail it too, with the same message.)
+    """
+    outcome: list[BaseException | None] = []
+
+    def attempt() -> None:
+        try:
+            t = ZenohTransport(MISSION, Node.agent(0), endpoint, lambda ch, p: None,
+                               config_file=None if config is None else str(config), connect_timeout=0.0,
+                               extra_config={"transport/unicast/open_timeout": 3_600_000})
+        except BaseException as exc:  # noqa: BLE001 - handed to the test thread
+            outcome.append(exc)
+        else:
+            t.close()
+            outcome.append(None)
+
+    worker = threading.Thread(target=attempt, name="refused-attempt", daemon=True)
+    worker.start()
+    worker.join(HUNG_S)
+    assert outcome, f"the attempt neither connected nor was refused within {HUNG_S:g} s"
+    err = outcome[0]
+    assert isinstance(err, TransportError) and "cannot open zenoh session" in str(err), \
+        f"not refused: {err!r}"
+    return str(err)
 
 
 def test_usrpwd_right_password_connects_wrong_is_refused(tmp_path: Path) -> None:
