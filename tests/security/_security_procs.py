@@ -219,6 +219,7 @@ class Capture:
         self.lock = threading.Lock()
         self.samples: list[tuple[str, bytes]] = []
         self.stage = -1  # the highest StageStart seen
+        self.stage_seen = threading.Event()  # set with the first StageStart
         self.own: set[bytes] = set()  # what the rogue itself published (its session hears it)
 
     def on_sample(self, sample: zenoh.Sample) -> None:
@@ -234,6 +235,7 @@ class Capture:
                     return
                 if h.kind == "stage_start" and h.mission in key:
                     self.stage = max(self.stage, h.stage)
+                    self.stage_seen.set()
 
     def snapshot(self) -> list[tuple[str, bytes]]:
         with self.lock:
@@ -472,8 +474,7 @@ class Rogue:
         """Attack from a thread once the first StageStart was seen."""
 
         def run() -> None:
-            while not self._stop.is_set() and self.capture.stage < 0:
-                time.sleep(0.005)
+            self.capture.stage_seen.wait()  # stop() sets it too
             while not self._stop.is_set():
                 if self.first_stage is None:
                     self.first_stage = self.capture.stage
@@ -491,6 +492,7 @@ class Rogue:
     def stop(self) -> None:
         """Stop attacking and close the session."""
         self._stop.set()
+        self.capture.stage_seen.set()  # wake a thread still waiting for the first stage
         if self._thread is not None:
             self._thread.join(timeout=10)
         try:
