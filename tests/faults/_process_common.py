@@ -9,13 +9,13 @@ import secrets
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from _faults_common import random_field, write_faults, write_scenario
+from _wait import poll_until
 from planners import LatticeSpec
 
 #: The child modules a mission spawns (what a stray process would be running).
@@ -97,13 +97,16 @@ class MissionRun:
         return json.loads(self.stdout)
 
     def stray(self, grace_s: float = 3.0) -> list[tuple[int, str]]:
-        """Child processes of this mission still alive ``grace_s`` after it ended."""
-        deadline = time.monotonic() + grace_s
-        while True:
-            left = processes_of(self.mission)
-            if not left or time.monotonic() >= deadline:
-                return left
-            time.sleep(0.1)
+        """Child processes of this mission still alive ``grace_s`` after it ended (the
+        mission reaps its children before it exits: normally none, at once)."""
+        left: list[tuple[int, str]] = []
+
+        def gone() -> bool:
+            left[:] = processes_of(self.mission)
+            return not left
+
+        poll_until(gone, grace_s)
+        return left
 
     def cleanup(self) -> None:
         """Kill the mission process and any of its children still alive (by pid)."""
