@@ -1,10 +1,13 @@
 """``coopsearch fault``: argument handling, and live faults injected into a running mission.
 
 The live tests start ``coopsearch mission ... --json --period`` as a subprocess (with a
-private mission registry), find it with :func:`coordinator.mission.registry.running`, inject faults
-with the ``coopsearch fault`` console script, and check the mission's final report: the
-netsim logged each command, applied the fault at the stage boundary it printed, the team
-split where it should, no separation violation, no agent disturbed by the command itself.
+private mission registry), find it with :func:`coordinator.mission.registry.running` and with
+the ``coopsearch fault --list`` console script, inject faults with ``coopsearch fault`` (the
+console script's entry point, called in this process: an interpreter start and its imports
+take seconds on a loaded machine while the mission flies on), and check the mission's final
+report: the netsim logged each command, applied the fault at the stage boundary it printed,
+the team split where it should, no separation violation, no agent disturbed by the command
+itself.
 """
 
 from __future__ import annotations
@@ -13,13 +16,13 @@ import argparse
 import json
 import re
 import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from _process_common import MissionRun, coopsearch, lattice_files
+from _wait import wait_until
 from coordinator.mission import registry
 from coordinator.cli.app import main
 from coordinator.cli.fault_commands import build_command, current_stage
@@ -118,14 +121,38 @@ def test_current_stage_is_the_latest_the_netsim_saw() -> None:
 
 
 def _wait_registered(mission: str, run: MissionRun, timeout_s: float = 60.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    """The mission's registry entry, once its file appears (written when stage 0 starts)."""
+
+    def entry() -> dict[str, Any] | None:
         assert run.proc is not None and run.proc.poll() is None, run.proc.communicate()[1][-2000:]
-        for d in registry.running():
-            if d["mission"] == mission:
-                return d
-        time.sleep(0.1)
-    raise AssertionError(f"mission {mission} never showed up in the registry")
+        return next((d for d in registry.running() if d["mission"] == mission), None)
+
+    return wait_until(entry, timeout_s, f"mission {mission} in the registry")
+
+
+class _Stats:
+    """The netsim's statistics of a running mission, read the way ``coopsearch fault`` reads
+    them: a Zenoh session without a liveliness token (a token would disturb the agents)."""
+
+    def __init__(self, entry: dict[str, Any]) -> None:
+        from netsim.zenoh_transport import client_config, open_session
+
+        self.mission = entry["mission"]
+        self.key = bytes.fromhex(entry["key"]) if entry.get("key") else None
+        self.session = open_session(client_config(entry["endpoint"]), 10.0)
+
+    def __call__(self) -> dict[str, Any]:
+        from netsim.zenoh_transport import query_stats
+
+        return query_stats(self.session, self.mission, 2.0, self.key)
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def _link_sent(stats: dict[str, Any], a: int, b: int) -> int:
+    """Radio messages offered on the link ``a``-``b``, both ways."""
+    return sum(stats["per_link"].get(k, {}).get("sent", 0) for k in (f"{a}->{b}", f"{b}->{a}"))
 
 
 def _cli(*argv: str, env: dict[str, str]) -> subprocess.CompletedProcess:
@@ -138,33 +165,43 @@ def _from_stage(line: str) -> int:
     return int(m.group(1))
 
 
-def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: Path) -> None:
+def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
     n, stages = 5, 18
     scenario = lattice_files(tmp_path, n, stages=stages, seed=3)
     run = MissionRun(scenario, stages=stages, deadline_s=0.5, period_s=0.5, tag="cli", runtime_dir=private_registry)
+    stats = None
     try:
         run.start()
-        _wait_registered(run.mission, run)
+        stats = _Stats(_wait_registered(run.mission, run))
         listed = _cli("--list", env=run.env)
         assert listed.returncode == 0 and run.mission in listed.stdout, listed
-        down = _cli(run.mission, "link-down", "1", "2", "--for-stages", "3", env=run.env)
-        assert down.returncode == 0 and down.stderr == "", down.stderr
-        assert len(down.stdout.splitlines()) == 1
-        s1 = _from_stage(down.stdout)
-        assert f"until stage {s1 + 3}" in down.stdout
-        lossy = _cli(run.mission, "loss", "0.3", "--link", "3", "4", "--now", env=run.env)
-        assert lossy.returncode == 0 and "'loss-3-4'" in lossy.stdout, lossy.stderr
-        oneway = _cli(run.mission, "link-down", "4", "3", "--one-way", "--from-stage", str(s1 + 5),
-                      "--until-stage", str(s1 + 7), env=run.env)
-        assert oneway.returncode == 0, oneway.stderr
-        bad = _cli(run.mission, "link-down", "1", str(n), env=run.env)
-        assert bad.returncode == 2 and "out of range" in bad.stderr, bad
-        time.sleep(1.0)
-        cleared = _cli(run.mission, "clear", "loss-3-4", env=run.env)
-        assert cleared.returncode == 0, cleared.stderr
+        code, out, err = _run(capsys, run.mission, "link-down", "1", "2", "--for-stages", "3")
+        assert code == 0 and err == "", err
+        assert len(out.splitlines()) == 1
+        s1 = _from_stage(out)
+        assert f"until stage {s1 + 3}" in out
+        code, out, err = _run(capsys, run.mission, "loss", "0.3", "--link", "3", "4", "--now")
+        assert code == 0 and "'loss-3-4'" in out, err
+        lossy_from = _link_sent(stats(), 3, 4)  # the netsim applied it: routed under it from here
+        # An explicit window two stages after the first fault's, and ahead of the stage the
+        # netsim is in when it is injected (wherever the mission has got to by then).
+        s2 = max(s1 + 5, current_stage(stats()) + 3)
+        code, out, err = _run(capsys, run.mission, "link-down", "4", "3", "--one-way", "--from-stage", str(s2),
+                              "--until-stage", str(s2 + 2))
+        assert code == 0 and _from_stage(out) == s2, err
+        code, out, err = _run(capsys, run.mission, "link-down", "1", str(n))
+        assert code == 2 and "out of range" in err, err
+        # the loss in effect on traffic before it is cleared: the link carried some under it
+        wait_until(lambda: _link_sent(stats(), 3, 4) > lossy_from, 60, "traffic on link 3-4 under the loss")
+        code, out, err = _run(capsys, run.mission, "clear", "loss-3-4")
+        assert code == 0, err
+        assert s2 + 2 < stages, f"the mission was at stage {s2 - 3} when the last fault was injected"
         report = run.wait(timeout_s=120)
         stray = run.stray()
     finally:
+        if stats is not None:
+            stats.close()
         run.cleanup()
     assert not stray, stray
     faults = report["faults"]
@@ -175,12 +212,12 @@ def test_live_faults_reach_a_running_mission(tmp_path: Path, private_registry: P
     assert cmds[3]["argument"] == "loss-3-4"
     events = {(e["name"], e["event"]): e["stage"] for e in faults["applied"]}
     assert events[("link-1-2", "start")] == s1 and events[("link-1-2", "end")] == s1 + 3
-    assert events[("link-3-4", "start")] == s1 + 5 and events[("link-3-4", "end")] == s1 + 7
+    assert events[("link-3-4", "start")] == s2 and events[("link-3-4", "end")] == s2 + 2
     assert ("loss-3-4", "end") in events
     for seg in report["segments"]:
         k = seg["stage"]
         cuts = [s[1] for s in seg["segments"][:-1]]
-        want = [1] if s1 <= k < s1 + 3 else [3] if s1 + 5 <= k < s1 + 7 else []
+        want = [1] if s1 <= k < s1 + 3 else [3] if s2 <= k < s2 + 2 else []
         assert cuts == want, (k, seg)
     assert report["violations"] == []
     # The command itself disturbs nobody: no agent missed a commit or was rejoined (the mission
@@ -199,8 +236,12 @@ def test_a_second_coordinator_node_does_not_disturb_the_agents(tmp_path: Path, p
     try:
         run.start()
         entry = _wait_registered(run.mission, run)
-        with ZenohTransport(run.mission, Node.coordinator(1), entry["endpoint"], lambda ch, p: None) as tr:
-            tr.poll(0.3)
+        heard: list[str] = []
+        with ZenohTransport(run.mission, Node.coordinator(1), entry["endpoint"], lambda ch, p: heard.append(ch)) as tr:
+            # connected mid-mission: its token is up (the router lists it), and the running
+            # mission's traffic reaches it (an agent's commit)
+            wait_until(lambda: ("coordinator", 1) in tr.peers(), 30, "the second coordinator's token")
+            assert tr.run(until=lambda: "commit" in heard, timeout=30), "no commit heard: the mission was over"
         report = run.wait(timeout_s=120)
     finally:
         run.cleanup()
