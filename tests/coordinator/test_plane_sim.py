@@ -305,8 +305,11 @@ def test_examples_load_and_plan(name):
     assert scenario.world == "plane"
     world = load_plane_world(scenario)
     res = simulate_plane(world, "optimal")
-    assert res.team_targets > 0
-    assert res.total_time_s < 5.0
+    assert res.team_targets > 0 and len(res.uavs) == world.n_vehicles
+    # the same plan when planned again (planning times, paper setting: make bench, section plane)
+    again = simulate_plane(load_plane_world(scenario), "optimal")
+    assert (again.choices, again.team_targets, again.plan.team_return) == (
+        res.choices, res.team_targets, res.plan.team_return)
 
 
 # --------------------------------------------------------------------------- bad input
