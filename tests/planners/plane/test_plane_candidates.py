@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from functools import lru_cache
 
 import numpy as np
@@ -236,14 +235,10 @@ def test_sample_polyline_basic():
         sample_polyline(line, 1)
 
 
-def test_generation_time_paper_setting():
-    """Paper setting (3 UAVs, k = 50): printed, not asserted (run with -s to see)."""
-    times = []
+def test_paper_setting_gives_every_uav_k_candidates():
+    """Paper setting (3 UAVs, k = 50, 20 threats): every UAV gets its k candidates. (How long
+    generation takes: make bench, section plane.)"""
     for seed in range(10):
         w = random_world(1000 + seed)
-        t0 = time.perf_counter()
         team = team_candidates(w)
-        times.append(time.perf_counter() - t0)
         assert [vc.k for vc in team] == [50, 50, 50]
-    print(f"\nplane candidate generation, 3 UAVs, k=50, 20 threats: "
-          f"mean {np.mean(times) * 1e3:.1f} ms, max {np.max(times) * 1e3:.1f} ms over {len(times)} seeds")
