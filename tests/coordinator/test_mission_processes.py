@@ -22,7 +22,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 import uuid
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,8 @@ import pytest
 from coordinator.mission import MemoryTeam, run_mission
 from scenario import Scenario, load_scenario
 from coordinator.central.lattice import simulate
+
+from _wait import wait_until
 
 DATA = Path(__file__).resolve().parent / "data"
 COOPSEARCH = Path(sys.executable).with_name("coopsearch")
@@ -321,16 +322,6 @@ def test_bad_input_exit_2_one_line_no_processes(tag: str, tmp_path: Path, case: 
 # --------------------------------------------------------------------------- Ctrl-C
 
 
-def _wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 def _arg(cmd: str, flag: str) -> str:
     words = cmd.split()
     return words[words.index(flag) + 1]
@@ -351,8 +342,8 @@ def test_ctrl_c_mid_mission_exits_130_and_leaves_nothing(tag: str, tmp_path: Pat
                             stdin=subprocess.DEVNULL, text=True, env=_env(tag), start_new_session=True)
     session = None
     try:
-        relay = _wait_for(lambda: {c for c in _mission_processes(tag).values() if "netsim.relay" in c},
-                          60, "the netsim process").pop()
+        relay = wait_until(lambda: {c for c in _mission_processes(tag).values() if "netsim.relay" in c},
+                           60, "the netsim process").pop()
         endpoint, mission = _arg(relay, "--listen"), _arg(relay, "--mission")
         started = threading.Event()
         session = open_session(client_config(endpoint), retry_s=30)
