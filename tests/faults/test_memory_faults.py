@@ -220,8 +220,8 @@ def test_mission_report_counts_what_the_link_model_did(tmp_path_factory: pytest.
     toml = write_scenario(d, positions=case.positions.tolist(), spec=case.spec, field=case.field,
                           stages=case.stages, comm_range=case.comm_range)
     faults = write_faults(d / "faults.toml", case.faults)
-    report = run_mission(load_scenario(toml), case.algorithm, team=MemoryTeam(algorithm=case.algorithm), faults=faults, seed=case.seed,
-                         budget_s=BUDGET_S).to_json()
+    report = run_mission(load_scenario(toml), case.algorithm, team=MemoryTeam(algorithm=case.algorithm), faults=faults,
+                         seed=case.seed, budget_s=BUDGET_S).to_json()
     inst = run_instrumented(case, budget_s=BUDGET_S)
     STAGES_FLOWN["report"] += case.stages
     assert report["trajectory"] == inst.trajectory.tolist()

@@ -422,7 +422,6 @@ def test_netsim_on_stage_never_raises(payloads: list) -> None:
 
 
 def _clock() -> tuple[StageClock, FakeTransport]:
-    n = len(POSITIONS)
     world = LatticeTeam.of(SPEC, np.zeros((3 + SPEC.lookahead + 1, 40)), 0, np.array(POSITIONS), stages=3)
     clock = StageClock(mission=MISSION, stages=3, world=world, budget_s=1.0, grace_s=0.5, key=KEY)
     tr = FakeTransport(MISSION, Node.coordinator())
