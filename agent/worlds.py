@@ -11,7 +11,6 @@ from collections.abc import Callable
 
 from scenario.world import LatticeTeam, PlaneTeam, TeamWorld, WorldKind
 
-from .plane_world import PlaneWorld
 from .sensor import LatticeSensor
 from .world import AgentWorld, LatticeWorld
 
@@ -25,6 +24,9 @@ def _lattice(team: TeamWorld, index: int) -> AgentWorld:
 
 
 def _plane(team: TeamWorld, index: int) -> AgentWorld:
+    # Imported here: the plane's geometry stack (scipy, networkx) is no lattice agent's concern.
+    from .plane_world import PlaneWorld
+
     assert isinstance(team, PlaneTeam)
     return PlaneWorld(team.own_candidates(index), team.plane.min_separation, team.plane.max_separation)
 

@@ -3,11 +3,10 @@
 :mod:`coordinator.central.lattice`
     The receding-horizon lattice run (``coopsearch simulate``) -> :class:`SimulationResult`.
 :mod:`coordinator.central.plane`
-    The plane world planned end to end (one decision a UAV) -> :class:`PlaneResult`.
+    The plane world planned end to end (one decision a UAV) -> ``PlaneResult``; imported on
+    its own, as it brings the plane's geometry stack (scipy, networkx) that lattice runs never need.
 """
 
 from .lattice import PlannedStage, SimulationResult, collected_returns, simulate, sum_in_order
-from .plane import PlaneResult, simulate_plane
 
-__all__ = ["PlannedStage", "SimulationResult", "simulate", "collected_returns", "sum_in_order", "PlaneResult",
-           "simulate_plane"]
+__all__ = ["PlannedStage", "SimulationResult", "simulate", "collected_returns", "sum_in_order"]

@@ -9,14 +9,15 @@ centralised plan over the same candidate sets (:func:`coordinator.central.plane.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coordinator.central.plane import PlaneResult
-
 from .report import MESSAGE_COUNTERS
 from .stage_clock import StageRecord
+
+if TYPE_CHECKING:
+    from coordinator.central.plane import PlaneResult
 
 __all__ = ["PlaneMissionReport", "choice_of"]
 
