@@ -24,10 +24,13 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 MISSION = "handstart"
 KEY = "5f" * 32
-#: What must not differ between two flights of the same mission. Timings and pids aside, so do the
-#: acknowledgements (one goes on its own only where the answer that implies it is slow) and, where
-#: ``exact`` is off, retransmissions (the plane's candidate geometry makes messages of ~80 kB).
+#: What must not differ between two flights of the same mission. Timings and pids aside, so may
+#: the message counts: an acknowledgement goes on its own only where the answer that implies it is
+#: slow, and a message is sent again where its acknowledgement is slow, both as the scheduler has it.
 COMPARED = ("trajectory", "choices", "matches_centralised")
+#: A mission counted on top of the one before would send twice as much as a fresh one; a few
+#: retransmissions on a loaded machine add a few per cent.
+SAME_TRAFFIC = 1.25
 
 
 def _coopsearch(*args: str) -> subprocess.Popen[str]:
@@ -71,13 +74,18 @@ def _fly_by_hand(scenario: Path, endpoint: str, key_file: Path, algorithm: str, 
     return report.to_json()
 
 
-def _compared(report: dict[str, Any], *, exact: bool = True) -> dict[str, Any]:
+def _compared(report: dict[str, Any]) -> dict[str, Any]:
     out = {k: report[k] for k in COMPARED if k in report}
     totals = report["messages"]["totals"]
     out["dropped"] = (totals["dropped_range"], totals["dropped_fault"])
-    out["kinds"] = {stage: {kind: n if exact else n > 0 for kind, n in kinds.items() if kind != "ack"}
-                    for stage, kinds in report["messages_by_kind"]["per_stage"].items()}
+    out["kinds"] = {stage: sorted(kinds) for stage, kinds in report["messages_by_kind"]["per_stage"].items()}
     return out
+
+
+def _assert_same_mission(report: dict[str, Any], fresh: dict[str, Any]) -> None:
+    assert _compared(report) == _compared(fresh)
+    sent, fresh_sent = report["messages"]["totals"]["sent"], fresh["messages"]["totals"]["sent"]
+    assert fresh_sent <= sent * SAME_TRAFFIC and sent <= fresh_sent * SAME_TRAFFIC, (sent, fresh_sent)
 
 
 @pytest.fixture
@@ -90,7 +98,7 @@ def key_file(tmp_path: Path) -> Path:
 
 def test_a_netsim_reused_across_missions_reports_each_as_a_fresh_one(key_file: Path,
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    """Three missions on one hand-started netsim: each reports exactly what a spawned mission
+    """Three missions on one hand-started netsim: each reports what a spawned mission
     (a fresh netsim) does — no counts carried over, no positions of the mission before."""
     scenario = EXAMPLES / "scenario.toml"
     stages = 6
@@ -101,7 +109,7 @@ def test_a_netsim_reused_across_missions_reports_each_as_a_fresh_one(key_file: P
     with _netsim(scenario, key_file) as endpoint:
         for _ in range(3):
             report = _fly_by_hand(scenario, endpoint, key_file, "best-leader", stages)
-            assert _compared(report) == _compared(fresh)
+            _assert_same_mission(report, fresh)
 
 
 def test_a_plane_team_starts_by_hand_and_reports_as_when_spawned(key_file: Path) -> None:
@@ -111,4 +119,4 @@ def test_a_plane_team_starts_by_hand_and_reports_as_when_spawned(key_file: Path)
     assert fresh["matches_centralised"] and fresh["messages"]["totals"]["dropped_range"] == 0
     with _netsim(scenario, key_file) as endpoint:
         report = _fly_by_hand(scenario, endpoint, key_file, "optimal", 1)
-    assert _compared(report, exact=False) == _compared(fresh, exact=False)
+    _assert_same_mission(report, fresh)
