@@ -52,6 +52,7 @@ __all__ = [
     "Lattice",
     "Mission",
     "Scenario",
+    "read_input",
     "read_toml",
     "parse_scenario",
     "load_scenario",
@@ -228,6 +229,15 @@ def planner_error(exc: ProblemError, source: str, keys: Mapping[str, str]) -> Sc
     if sep and name in keys:
         return ScenarioError(rest, source=source, key=keys[name])
     return ScenarioError(text, source=source)
+
+
+def read_input(path: Path, what: str) -> str:
+    """The text of an input file; one ScenarioError naming it (and ``what`` it is) if unreadable."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ScenarioError(f"cannot read the {what}: {reason}", source=str(path)) from exc
 
 
 def read_toml(text: str, source: str) -> dict[str, Any]:
@@ -422,12 +432,7 @@ def load_scenario(path: str | Path, *, stages: int | None = None) -> Scenario:
     """
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ScenarioError(f"cannot read the scenario: {reason}", source=source) from exc
-    data = read_toml(text, source)
+    data = read_toml(read_input(path, "scenario"), source)
     scenario = parse_scenario(data, source=source, base_dir=path.parent, stages=stages)
     return replace(scenario, path=path)
 

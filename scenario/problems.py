@@ -40,7 +40,7 @@ from planners import (
 from planners.lattice import check_positions
 
 from .errors import ScenarioError
-from .loader import check_lattice_size, planner_error
+from .loader import check_lattice_size, planner_error, read_input
 from .validate import Table, is_number
 
 __all__ = [
@@ -245,13 +245,7 @@ def parse_problem(data: Any, source: str) -> Problem:
 def load_problem(path: str | Path) -> Problem:
     """Load and validate a problem JSON file (see :func:`parse_problem`)."""
     path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise ScenarioError(f"cannot read the problem: {reason}", source=source) from exc
-    return parse_problem(read_json(text, source), source)
+    return parse_problem(read_json(read_input(path, "problem"), str(path)), str(path))
 
 
 def solve(problem: Problem, algorithm: str) -> Plan:

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from coordinator.errors import CoordinatorError
-from netsim.faults import FaultSchedule
 
 from .crashes import CrashPlan
 from .stage_clock import StageClock, StageRecord
@@ -84,7 +83,7 @@ def fly(
         A part that fails to start, agents that never say Hello, or a mission that does
         not finish within :func:`mission_timeout_s`.
     """
-    crashes = CrashPlan(setup.faults if isinstance(setup.faults, FaultSchedule) else None)
+    crashes = CrashPlan(setup.faults)
     try:
         team.start(setup)
         mission_start: list[float] = []
