@@ -33,6 +33,10 @@ Kinds and their own keys:
 ``crash``       ``agent``: its process is killed for the window (restart at its end, if bounded);
                 the radio drops everything to and from it meanwhile. Killing the process is the
                 coordinator's job (:meth:`FaultSchedule.crashes`).
+``disconnect``  ``agent``, or ``netsim = true``: a real network fault, for the container runtime
+                only: the part's container is taken off the mission network for the window and
+                put back at its end. The radio applies nothing: the sessions break for real
+                (:meth:`FaultSchedule.disconnects`).
 
 ``loss``, ``burst_loss``, ``delay``, ``duplicate`` and ``reorder`` apply to every link unless
 ``a`` and ``b`` are given. Errors raise :class:`~netsim.errors.FaultError` naming the bad key,
@@ -65,6 +69,7 @@ __all__ = [
     "Duplicate",
     "Reorder",
     "Crash",
+    "Disconnect",
     "FAULT_KINDS",
     "FaultSchedule",
     "fault_from_dict",
@@ -300,8 +305,33 @@ class Crash(Fault):
         return _CUT
 
 
+@dataclass(frozen=True)
+class Disconnect(Fault):
+    """Agent ``agent``'s container (or, with ``netsim``, the netsim's) is off the network for the
+    window. Nothing for the radio to do: the network itself carries nothing to or from it."""
+
+    KIND: ClassVar[str] = "disconnect"
+    agent: int | None = None
+    netsim: bool = False
+
+    def matches(self, src: int, dst: int) -> bool:
+        return False
+
+    def agents(self) -> set[int]:
+        return set() if self.agent is None else {self.agent}
+
+    def apply(self, ctx: FaultContext) -> Effect:
+        return _NOTHING
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        if not self.netsim:
+            d.pop("netsim", None)
+        return d
+
+
 FAULT_KINDS: dict[str, type[Fault]] = {
-    c.KIND: c for c in (LinkDown, Partition, Loss, BurstLoss, Delay, Duplicate, Reorder, Crash)
+    c.KIND: c for c in (LinkDown, Partition, Loss, BurstLoss, Delay, Duplicate, Reorder, Crash, Disconnect)
 }
 
 # kind -> {key: (parser, required)}; parsers raise ValueError with the message after the key.
@@ -365,6 +395,7 @@ _KEYS: dict[str, dict[str, tuple[Any, bool]]] = {
     "duplicate": {**_LINK, "p": (_prob, True), "gap_s": (_nonneg, False)},
     "reorder": {**_LINK, "p": (_prob, True), "max_delay_s": (_nonneg, True)},
     "crash": {"agent": (_index, True)},
+    "disconnect": {"agent": (_index, False), "netsim": (_bool, False)},
 }
 _COMMON = {"kind": (None, True), "name": (_name, False),
            "from_stage": (_index, False), "until_stage": (_index, False),
@@ -420,6 +451,8 @@ def fault_from_dict(d: Mapping[str, Any], where: str = "fault",
     for lo, hi in (("from_stage", "until_stage"), ("from_time", "until_time")):
         if lo in values and hi in values and values[hi] <= values[lo]:
             raise FaultError(f"{where}.{hi}: must be greater than {lo}")
+    if kind == "disconnect" and ("agent" in values) == bool(values.get("netsim")):
+        raise FaultError(f"{where}.agent: a disconnect names one part: agent = N, or netsim = true")
     window = Window(**{k: values.pop(k) for k in _WINDOW_KEYS if k in values})
     fault = FAULT_KINDS[kind](window=window, **values)
     if n_agents is not None:
@@ -488,6 +521,10 @@ class FaultSchedule:
     def crashes(self) -> list[Crash]:
         """The crash faults, for the process that kills and restarts agents."""
         return [f for f in self.faults if isinstance(f, Crash)]
+
+    def disconnects(self) -> list[Disconnect]:
+        """The disconnect faults, for the container runtime that takes parts off the network."""
+        return [f for f in self.faults if isinstance(f, Disconnect)]
 
     def to_dicts(self) -> list[dict[str, Any]]:
         """The schedule in schedule-file form (JSON-able)."""

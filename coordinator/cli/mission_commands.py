@@ -7,16 +7,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+from enum import StrEnum
 from typing import TYPE_CHECKING
 
 from coordinator.cli.app import Command, add_json_argument, positive_int
+from coordinator.errors import CoordinatorError
+from coordinator.mission.docker_engine import DEFAULT_IMAGE
 from netsim.messages import PROTOCOL_ALGORITHMS
 from scenario import ScenarioError, load_scenario
 
 if TYPE_CHECKING:
     from coordinator.mission import Team
 
-__all__ = ["COMMANDS", "mission_team"]
+__all__ = ["COMMANDS", "Runtime", "mission_team"]
 
 
 def _configure_mission(p: argparse.ArgumentParser) -> None:
@@ -29,13 +32,17 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
                    help="each stage's deadline (default: %(default)s)")
     p.add_argument("--faults", metavar="FAULTS.toml", help="fault schedule (docs/faults.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of the link model's random draws (default: 0)")
-    p.add_argument("--in-memory", action="store_true",
-                   help="run the identical protocol code in one process on the in-memory network")
+    p.add_argument("--runtime", choices=[str(r) for r in Runtime], default=str(Runtime.PROCESS),
+                   help="where the netsim and the agents run: one OS process each, one Docker container each, "
+                        "or in this process on the in-memory network (default: %(default)s)")
+    p.add_argument("--image", metavar="IMAGE", help="with --runtime docker: the coopsearch image (default: coopsearch:latest)")
+    p.add_argument("--in-memory", action="store_true", help="the same as --runtime memory")
     p.add_argument("--connect", metavar="ENDPOINT", help="router endpoint (with --no-spawn: of a netsim started by hand)")
     p.add_argument("--no-spawn", action="store_true", help="do not start the netsim and agents; connect to running ones")
     p.add_argument("--mission", metavar="NAME", help="mission name (default: random when spawning, 'coopsearch' otherwise)")
     p.add_argument("--key-file", metavar="PATH", help="with --no-spawn: the mission HMAC key file (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
+    p.add_argument("--report", metavar="FILE.json", help="also write the JSON report (as --json prints it) to FILE")
     add_json_argument(p)
 
 
@@ -44,12 +51,33 @@ def _positive(name: str, value: float | None) -> None:
         raise ScenarioError(f"must be a positive number of seconds, got {value}", source="command line", key=name)
 
 
-def mission_team(args: argparse.Namespace) -> Team:
-    """The team ``mission``'s flags ask for: in memory, spawned processes, or parts started by hand."""
-    from coordinator.mission import HandStartedTeam, MemoryTeam, SpawnedTeam
+class Runtime(StrEnum):
+    """Where ``mission`` runs the netsim and the agents."""
 
-    if args.in_memory:
+    PROCESS = "process"
+    DOCKER = "docker"
+    MEMORY = "memory"
+
+
+def mission_team(args: argparse.Namespace) -> Team:
+    """The team ``mission``'s flags ask for: in memory, spawned processes, containers, or parts started by hand."""
+    from coordinator.mission import DockerTeam, HandStartedTeam, MemoryTeam, SpawnedTeam
+
+    runtime = Runtime.MEMORY if args.in_memory else Runtime(args.runtime)
+    if args.in_memory and args.runtime not in (Runtime.PROCESS, Runtime.MEMORY):
+        raise ScenarioError(f"--in-memory contradicts --runtime {args.runtime}", source="command line", key="--runtime")
+    if args.image is not None and runtime is not Runtime.DOCKER:
+        raise ScenarioError("--image needs --runtime docker", source="command line", key="--image")
+    if args.no_spawn and runtime is not Runtime.PROCESS:
+        raise ScenarioError(f"--no-spawn connects to parts started by hand: not with --runtime {runtime}",
+                            source="command line", key="--no-spawn")
+    if runtime is Runtime.MEMORY:
         return MemoryTeam(algorithm=args.algorithm)
+    if runtime is Runtime.DOCKER:
+        if args.connect is not None:
+            raise ScenarioError("--connect: the container runtime publishes the netsim's router itself",
+                                source="command line", key="--connect")
+        return DockerTeam(image=args.image or DEFAULT_IMAGE, zenoh_config=args.zenoh_config)
     if args.no_spawn:
         if args.connect is None:
             raise ScenarioError("--no-spawn needs --connect ENDPOINT", source="command line", key="--connect")
@@ -79,6 +107,8 @@ def _run_mission(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+    if args.report:
+        _write_report(args.report, output.dumps(result.to_json()))
     if args.json:
         print(output.dumps(result.to_json()))
     elif isinstance(result, PlaneMissionReport):
@@ -86,6 +116,14 @@ def _run_mission(args: argparse.Namespace) -> int:
     else:
         print(format_mission(result))
     return 0
+
+
+def _write_report(path: str, text: str) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    except OSError as exc:
+        raise CoordinatorError(f"cannot write the report to {path}: {exc.strerror}") from exc
 
 
 def _configure_netsim(p: argparse.ArgumentParser) -> None:

@@ -2,8 +2,9 @@
 
 :mod:`coordinator.mission.team`
     The :class:`Team` seam and :class:`TeamSetup`.
-:mod:`coordinator.mission.memory_team`, :mod:`coordinator.mission.process_team`
-    The in-memory team (virtual time), spawned processes and parts started by hand over Zenoh.
+:mod:`coordinator.mission.memory_team`, :mod:`coordinator.mission.process_team`, :mod:`coordinator.mission.docker_team`
+    The in-memory team (virtual time), spawned processes and parts started by hand over Zenoh,
+    and a team in Docker containers (:mod:`coordinator.mission.docker_engine`: the engine, the image).
 :mod:`coordinator.mission.flight`
     :func:`fly`: the one mission loop over any team (crash faults included).
 :mod:`coordinator.mission.stage_clock`
@@ -16,6 +17,7 @@
     Child processes, running missions on this machine, when crash faults kill and restart.
 """
 
+from .docker_team import DockerTeam
 from .flight import Flight, fly
 from .memory_team import MemoryTeam, run_lattice_memory_mission
 from .plane_report import PlaneMissionReport
@@ -31,6 +33,7 @@ __all__ = [
     "MemoryTeam",
     "SpawnedTeam",
     "HandStartedTeam",
+    "DockerTeam",
     "ZenohTeam",
     "Flight",
     "fly",

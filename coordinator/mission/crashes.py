@@ -1,39 +1,59 @@
-"""When to kill and restart agent processes: the crash faults of a schedule.
+"""When to take parts of a team down and bring them back: crash and disconnect faults.
 
 The radio side of a crash (dropping the agent's traffic) is the netsim's; killing the
-process and starting a new one is the coordinator's. Both read the same
-:class:`~netsim.faults.FaultSchedule`, so they agree on the window. Crashes take effect
-at stage boundaries: just before a stage starts, every agent whose crash window
-contains that stage (and the mission time) is killed, and every killed agent whose
-windows no longer do is restarted (a window with no end means no restart).
+process and starting a new one is the coordinator's. A disconnect has no radio side: the
+container runtime takes the part's container off the mission network. Both read the same
+:class:`~netsim.faults.FaultSchedule`, so they agree on the window. They take effect at stage
+boundaries: just before a stage starts, every part whose window contains that stage (and the
+mission time) is taken down, and every part taken down whose windows no longer do is brought
+back (a window with no end means never).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from netsim.faults import FaultSchedule
+from netsim.faults import FaultSchedule, Window
 
-__all__ = ["CrashPlan"]
+__all__ = ["NETSIM_PART", "DownPlan", "crash_plan", "disconnect_plan"]
+
+#: The part index a disconnect of the netsim's container has (agents are 0..N-1).
+NETSIM_PART = -1
 
 
 @dataclass
-class CrashPlan:
-    """The crash state machine of one mission.
+class DownPlan:
+    """The down/up state machine of one kind of fault over one mission.
 
     Parameters
     ----------
-    schedule : FaultSchedule or None
+    windows : sequence of (part, Window)
+        Each fault's part (agent index, or :data:`NETSIM_PART`) and window.
     """
 
-    schedule: FaultSchedule | None
+    windows: Sequence[tuple[int, Window]]
     down: set[int] = field(default_factory=set)
 
+    def __bool__(self) -> bool:
+        return bool(self.windows)
+
     def actions(self, stage: int, mission_time: float) -> tuple[list[int], list[int]]:
-        """Agents to kill and to restart before ``stage`` starts at ``mission_time``."""
-        crashes = self.schedule.crashes() if self.schedule is not None else []
-        want_down = {c.agent for c in crashes if c.window.active(stage, mission_time)}
-        kill = sorted(want_down - self.down)
-        restart = sorted(a for a in self.down - want_down)
-        self.down = (self.down | set(kill)) - set(restart)
-        return kill, restart
+        """Parts to take down and to bring back before ``stage`` starts at ``mission_time``."""
+        want_down = {part for part, window in self.windows if window.active(stage, mission_time)}
+        take_down = sorted(want_down - self.down)
+        bring_back = sorted(self.down - want_down)
+        self.down = (self.down | set(take_down)) - set(bring_back)
+        return take_down, bring_back
+
+
+def crash_plan(schedule: FaultSchedule | None) -> DownPlan:
+    """The agents the schedule's crash faults kill, and when they restart."""
+    return DownPlan([(c.agent, c.window) for c in schedule.crashes()] if schedule is not None else [])
+
+
+def disconnect_plan(schedule: FaultSchedule | None) -> DownPlan:
+    """The parts the schedule's disconnect faults take off the network, and when they return."""
+    if schedule is None:
+        return DownPlan([])
+    return DownPlan([(NETSIM_PART if d.netsim else int(d.agent or 0), d.window) for d in schedule.disconnects()])

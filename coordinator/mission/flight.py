@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from coordinator.errors import CoordinatorError
+from scenario import ScenarioError
 
-from .crashes import CrashPlan
+from .crashes import crash_plan, disconnect_plan
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
@@ -83,7 +84,10 @@ def fly(
         A part that fails to start, agents that never say Hello, or a mission that does
         not finish within :func:`mission_timeout_s`.
     """
-    crashes = CrashPlan(setup.faults)
+    crashes, disconnects = crash_plan(setup.faults), disconnect_plan(setup.faults)
+    if disconnects and not team.can_disconnect:
+        raise ScenarioError("disconnect faults are real network faults: they need the container runtime (--runtime docker)",
+                            source=setup.faults_path or "faults", key="kind")
     try:
         team.start(setup)
         mission_start: list[float] = []
@@ -91,8 +95,11 @@ def fly(
         def before_stage(k: int) -> list[str]:
             if not mission_start:
                 mission_start.append(team.now())
-            kill, restart = crashes.actions(k, team.now() - mission_start[0])
+            t = team.now() - mission_start[0]
+            kill, restart = crashes.actions(k, t)
+            cut, restore = disconnects.actions(k, t)
             events = [e for e in (team.crash(i) for i in kill) if e is not None]
+            events += [e for e in (team.disconnect(p) for p in cut) if e is not None]
             if kill:
                 team.after_crashes()
             for i in restart:
@@ -100,6 +107,7 @@ def fly(
                 if event is not None:
                     clock.await_hello(i)
                     events.append(event)
+            events += [e for e in (team.reconnect(p) for p in restore) if e is not None]
             return events
 
         clock = StageClock(

@@ -49,6 +49,7 @@ class MemoryTeam:
     """
 
     transport_name = "memory"
+    can_disconnect = False
 
     def __init__(self, *, latency_s: float = 1e-4, jitter_s: float = 0.0, key: bytes | None = None,
                  algorithm: str = "optimal") -> None:
@@ -133,6 +134,12 @@ class MemoryTeam:
         self.runners[agent] = self._start_agent(agent, own_world(self._setup.world, agent), synced=False)
         self.runners[agent].hello()
         return f"agent {agent} restarted"
+
+    def disconnect(self, part: int) -> str | None:
+        return None
+
+    def reconnect(self, part: int) -> str | None:
+        return None
 
     def finish(self) -> dict[str, Any]:
         assert self.net is not None

@@ -29,11 +29,19 @@ from .launcher import Child, LaunchError, Processes
 from .stage_clock import StageClock
 from .team import TeamSetup
 
-__all__ = ["STATS_TIMEOUT_S", "ZenohTeam", "SpawnedTeam", "HandStartedTeam"]
+__all__ = ["STATS_TIMEOUT_S", "ZenohTeam", "SpawnedTeam", "HandStartedTeam", "await_agents_gone"]
 
 #: How long the end of a mission waits for the netsim's statistics, seconds (the answer
 #: normally takes milliseconds; a netsim that is gone fails the mission after this).
 STATS_TIMEOUT_S = 10.0
+
+
+def await_agents_gone(transport: Any, timeout_s: float = 3.0) -> None:
+    """After Shutdown: wait until the agents have left (their tokens are gone), so that the
+    last stage's acks and updates, still in flight, are counted too."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and transport.peers("agent", timeout=0.5):
+        time.sleep(0.02)
 
 
 class ZenohTeam:
@@ -46,6 +54,7 @@ class ZenohTeam:
     """
 
     transport_name = "zenoh"
+    can_disconnect = False
 
     def __init__(self, *, zenoh_config: str | None = None) -> None:
         self.zenoh_config = zenoh_config
@@ -112,6 +121,12 @@ class ZenohTeam:
         time.sleep(0.05)  # let the liveliness of the killed agents lapse first
 
     def restart(self, agent: int) -> str | None:
+        return None
+
+    def disconnect(self, part: int) -> str | None:
+        return None
+
+    def reconnect(self, part: int) -> str | None:
         return None
 
     def _settle(self) -> None:
@@ -247,11 +262,7 @@ class SpawnedTeam(ZenohTeam):
         return f"agent {agent} restarted (pid {child.pid})"
 
     def _settle(self) -> None:
-        # The last stage's acks and updates are still in flight after Shutdown: count them
-        # too, once the agents have left (their tokens are gone).
-        t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end and self._transport.peers("agent", timeout=0.5):
-            time.sleep(0.02)
+        await_agents_gone(self._transport)
 
     def processes(self) -> dict[str, Any]:
         return {"netsim": self._netsim_pid, "agents": list(self._initial_pids), "restarted": list(self._restarted),

@@ -10,8 +10,10 @@ clock, crash handling and the report are written once for every runtime:
 * :class:`~coordinator.mission.process_team.HandStartedTeam` — parts started by hand
   (``coopsearch netsim`` / ``coopsearch agent``), possibly on other machines: connect to them.
 
-A container runtime is one more implementation: it starts the same parts in containers and is a
-:class:`~coordinator.mission.process_team.ZenohTeam` for everything after start-up.
+* :class:`~coordinator.mission.docker_team.DockerTeam` — the netsim and every agent each in a
+  Docker container on a network of the mission's own; it alone can cut a part off the network
+  for real (``disconnect`` faults). After start-up it is a
+  :class:`~coordinator.mission.process_team.ZenohTeam` like the two above.
 
 The life of a team, as :func:`~coordinator.mission.run.fly` calls it::
 
@@ -82,11 +84,14 @@ class Team(Protocol):
         The mission name (set by :meth:`start`).
     key : bytes or None
         The mission HMAC key the coordinator signs and verifies with (set by :meth:`start`).
+    can_disconnect : bool
+        Whether :meth:`disconnect` can take a part off a real network (containers only).
     """
 
     transport_name: str
     mission: str
     key: bytes | None
+    can_disconnect: bool
 
     def start(self, setup: TeamSetup) -> None:
         """Bring up the netsim and one agent per UAV (or check that they are there)."""
@@ -114,6 +119,12 @@ class Team(Protocol):
 
     def restart(self, agent: int) -> str | None:
         """Start ``agent`` again (it rejoins); what happened, or ``None`` where the team cannot."""
+
+    def disconnect(self, part: int) -> str | None:
+        """Take ``part`` (an agent, or ``NETSIM_PART``) off the mission network; what happened."""
+
+    def reconnect(self, part: int) -> str | None:
+        """Put ``part`` back on the mission network; what happened."""
 
     def finish(self) -> dict[str, Any]:
         """The netsim's statistics, once the mission's last messages have settled."""
