@@ -2,8 +2,10 @@
 
 The process loads the scenario (mission parameters and, for its sensor only, the field),
 connects to the mission's Zenoh router (hosted by the netsim), and runs its protocol
-until the coordinator says Shutdown, the coordinator's liveliness token disappears
-(the coordinator died), or — with ``--watch-stdin`` — its parent closes our stdin.
+until the coordinator says Shutdown, the coordinator's liveliness token stays away for
+``--coordinator-grace`` seconds (the coordinator died; a cut network that comes back sooner
+only costs the agent its state, which the coordinator's Rejoin restores), or — with
+``--watch-stdin`` — its parent closes our stdin.
 
 The algorithm of each stage is the one the coordinator's StageStart names, so agents
 started by hand need no algorithm flag. The mission key (HMAC) comes from
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -31,7 +34,13 @@ from .protocol import AgentProtocol
 from .runner import AgentRunner
 from .worlds import own_world
 
-__all__ = ["configure_parser", "run", "main"]
+__all__ = ["COORDINATOR_GRACE_S", "CUT_OFF_GRACE_FACTOR", "configure_parser", "run", "main"]
+
+#: How long an agent waits for a coordinator that went out of reach (a cut network comes back;
+#: a dead coordinator does not), seconds.
+COORDINATOR_GRACE_S = 10.0
+#: How many times that an agent cut off from the router (the netsim out of sight too) waits.
+CUT_OFF_GRACE_FACTOR = 10
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -49,6 +58,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="load the lattice's feasible path pairs from here (written by the coordinator)")
     p.add_argument("--rejoin", action="store_true",
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
+    p.add_argument("--coordinator-grace", type=float, default=COORDINATOR_GRACE_S, metavar="SECONDS",
+                   help="how long the coordinator may be out of sight, the router in reach, before this agent gives up "
+                        "(default: %(default)s; cut off from the router too: ten times that)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,16 +84,36 @@ def run(args: argparse.Namespace) -> int:
     runner = AgentRunner(proto, key=key)
     seen_coordinator = threading.Event()
 
+    gone: dict[str, float] = {}  # "coordinator" / "netsim": since when its liveliness is away
+
     def on_peer(role: str, ident: int, alive: bool) -> None:
         # Only the mission's coordinator (id 0) counts: a fault tool or monitor connecting
         # as another coordinator node must neither re-announce us nor end the mission.
         if role == "coordinator" and ident == 0:
             if alive:
                 seen_coordinator.set()
+                gone.pop(role, None)
                 runner.hello()  # a coordinator that started after us missed the first Hello
             elif seen_coordinator.is_set():
-                runner.done = True  # the coordinator is gone: nobody will end this mission
+                # Our session to the team was cut, or the coordinator died: what the autopilot
+                # flies meanwhile is not ours to know. Wait for it to come back, a while.
+                runner.lose_sync()
+                gone[role] = time.monotonic()
+        elif role == "netsim":
+            if alive:
+                gone.pop(role, None)
+            else:
+                gone[role] = time.monotonic()
+
+    def finished() -> bool:
+        if "coordinator" in gone:
+            # With the router in reach, a coordinator that stays away has died; with the router
+            # gone too, this agent is cut off and waits longer for the network to return.
+            grace = args.coordinator_grace * (1 if "netsim" not in gone else CUT_OFF_GRACE_FACTOR)
+            if time.monotonic() - gone["coordinator"] > grace:
+                runner.done = True  # nobody will end this mission
                 runner.shutdown_reason = "coordinator lost"
+        return runner.done
 
     use_mission_runtime()  # this process holds one session: ours
     try:
@@ -101,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
 
             watch_stdin(stop)
         runner.hello()
-        transport.run(until=lambda: runner.done)
+        transport.run(until=finished)
     return 0
 
 

@@ -237,6 +237,11 @@ class AgentProtocol:
         if stage <= self.stage:
             self.counters["stale_stage_start"] += 1
             return out
+        if stage > self.stage + 1 and self.stage >= 0:
+            # Stages went by unheard (the session was cut): the autopilot flew them, so this
+            # agent no longer knows where its UAV is. Plan again once the coordinator says.
+            self.counters["missed_stages"] += 1
+            return out + self.lose_sync(now)
         if not self.committed:
             out += self._commit_contingency("superseded by the next stage", now)
         deadline = now + budget_s
@@ -339,6 +344,20 @@ class AgentProtocol:
             if self.links.undecided():
                 times.append(self.links.probe_at)
         return min(times, default=None)
+
+    def lose_sync(self, now: float) -> list[Output]:
+        """This agent can no longer know its UAV's state (its session to the team was cut):
+        commit the contingency of a stage under way, and wait for a :meth:`rejoin`."""
+        out: list[Output] = []
+        if self.phase is Phase.UNSYNCED:
+            return out
+        if self.st is not None and not self.committed:
+            out += self._commit_contingency("session lost", now)
+        self.phase, self.st, self.round = Phase.UNSYNCED, None, None
+        self.radio.end_stage()
+        self.links.reset()
+        self.counters["lost_sync"] += 1
+        return out
 
     def rejoin(self, stage: int, position: np.ndarray, contingency: np.ndarray) -> bool:
         """After a restart: at the start of ``stage`` the UAV is at ``position`` and its

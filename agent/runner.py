@@ -110,7 +110,8 @@ class AgentRunner:
     def hello(self) -> None:
         """Announce this agent to the coordinator (with its position as telemetry)."""
         p = self.protocol
-        self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=self.pid))
+        self._publish("hello", Hello(mission=p.mission, sender=p.index, recipient=COORDINATOR, pid=self.pid,
+                                     synced=p.synced))
         # The position belongs to the next stage once the current one is committed.
         stage = max(0, p.stage + 1 if p.committed else p.stage)
         self._publish("telemetry", Telemetry(mission=p.mission, sender=p.index, stage=stage, position=p.position))
@@ -135,8 +136,11 @@ class AgentRunner:
                 self.rejected["stage_out_of_range"] += 1  # no next stage could be numbered
             elif isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
+                was_synced = self.protocol.synced
                 self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s, msg.final),
                            now)
+                if was_synced and not self.protocol.synced:
+                    self.hello()  # it missed stages: ask the coordinator where its UAV is
             elif isinstance(msg, Rejoin) and msg.sender == COORDINATOR:
                 p = self.protocol
                 if msg.recipient == p.index and p.rejoin(msg.stage, msg.position, msg.contingency):
@@ -156,6 +160,12 @@ class AgentRunner:
             self._emit(self._guarded(self.protocol.receive, msg, now), now)
             return
         self.rejected["channel"] += 1
+
+    def lose_sync(self) -> None:
+        """The team went out of reach: forget the UAV's state until the coordinator's Rejoin."""
+        if self.transport is not None and not self.done:
+            now = self.transport.now()
+            self._emit(self._guarded(self.protocol.lose_sync, now), now)
 
     def peer(self, role: str, ident: int, alive: bool) -> None:
         """Transport peer handler: a neighbour's liveliness changed."""

@@ -19,6 +19,7 @@ other: the same protocols, faults and report.
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import shutil
@@ -29,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from coordinator.errors import CoordinatorError
+from netsim.zenoh_transport import free_tcp_port
 
 from .crashes import NETSIM_PART
 from .docker_engine import (
@@ -53,6 +55,16 @@ ROUTER_PORT = 7447
 
 
 _MISSION_DIR = "/mission"
+#: Zenoh settings of a container mission's agents and router. An agent whose container is off
+#: the network goes silent: the router gives its session up after the 3 s lease the agent
+#: declares (instead of 10), and an agent cut off retries the router every 0.2-1 s. The router
+#: closes a session whose queue stays full for 0.5 s (instead of 5): protocol messages block
+#: when a queue is full, and its fan-out to one unreachable agent would hold up everyone's
+#: traffic meanwhile. The router's own lease, which its clients (the coordinator among them)
+#: judge it by, stays Zenoh's 10 s.
+AGENT_ZENOH = {"transport": {"link": {"tx": {"lease": 3000, "keep_alive": 4}}},
+               "connect": {"retry": {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2}}}
+ROUTER_ZENOH = {"transport": {"link": {"tx": {"queue": {"congestion_control": {"block": {"wait_before_close": 500_000}}}}}}}
 _SCENARIO_DIR = "/scenario"
 
 
@@ -70,6 +82,7 @@ class DockerTeam(ZenohTeam):
     """
 
     runtime = "docker"
+    can_disconnect = True
 
     def __init__(self, *, image: str = DEFAULT_IMAGE, ready_timeout_s: float = 60.0,
                  zenoh_config: str | None = None) -> None:
@@ -137,6 +150,9 @@ class DockerTeam(ZenohTeam):
         if setup.faults_path is not None:
             shutil.copy(setup.faults_path, work / "faults.toml")
             (work / "faults.toml").chmod(0o644)
+        for name, conf in (("zenoh-agent.json5", AGENT_ZENOH), ("zenoh-router.json5", ROUTER_ZENOH)):
+            (work / name).write_text(json.dumps(conf, indent=2) + "\n")
+            (work / name).chmod(0o644)
         pairs = work / "pairs"
         pairs.mkdir(mode=0o755)
         setup.world.share_precomputed(str(pairs))
@@ -168,11 +184,14 @@ class DockerTeam(ZenohTeam):
 
     def _start_netsim(self, setup: TeamSetup) -> Any:
         args = ["netsim", self._scenario_arg(), "--stages", str(setup.stages), "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}",
-                "--mission", self.mission, "--seed", str(setup.seed), "--watch-stdin"]
+                "--mission", self.mission, "--seed", str(setup.seed), "--watch-stdin",
+                "--zenoh-config", f"{_MISSION_DIR}/zenoh-router.json5"]
         if setup.faults_path is not None:
             args += ["--faults", f"{_MISSION_DIR}/faults.toml"]
+        # A fixed host port: Docker keeps it when the container is put back on the network
+        # after a disconnect, so the coordinator's session finds the router again.
         netsim = self._create(f"coopsearch-{self.mission}-netsim", args,
-                              ports={f"{ROUTER_PORT}/tcp": ("127.0.0.1", None)})
+                              ports={f"{ROUTER_PORT}/tcp": ("127.0.0.1", free_tcp_port())})
         deadline = time.monotonic() + self.ready_timeout_s
         while True:
             netsim.reload()
@@ -193,7 +212,7 @@ class DockerTeam(ZenohTeam):
         assert self._setup is not None and self._netsim is not None
         args = ["agent", "--id", str(i), "--connect", f"tcp/{self._netsim.name}:{ROUTER_PORT}", "--mission", self.mission,
                 "--stages", str(self._setup.stages), "--pair-cache", f"{_MISSION_DIR}/pairs", "--watch-stdin",
-                self._scenario_arg()]
+                "--zenoh-config", f"{_MISSION_DIR}/zenoh-agent.json5", self._scenario_arg()]
         name = f"coopsearch-{self.mission}-agent-{i}"
         if rejoin:
             self._restarts += 1
@@ -241,15 +260,7 @@ class DockerTeam(ZenohTeam):
     def reconnect(self, part: int) -> str | None:
         container = self._part(part)
         self._network.connect(container)
-        if part == NETSIM_PART:
-            self._republished()
         return f"{self._part_name(part)} reconnected (container {container.name})"
-
-    def _republished(self) -> None:
-        """Docker may publish the router on another host port after a reconnect: follow it."""
-        self._netsim.reload()
-        port = self._netsim.ports[f"{ROUTER_PORT}/tcp"][0]["HostPort"]
-        self.endpoint = f"tcp/127.0.0.1:{port}"
 
     # -- the end ----------------------------------------------------------------------
 

@@ -257,7 +257,7 @@ class StageClock:
             # each process once; the ones that started with the mission need none.
             if not self.started:
                 self._synced_pids.add((msg.sender, msg.pid))
-            elif (msg.sender, msg.pid) not in self._synced_pids:
+            elif not msg.synced or (msg.sender, msg.pid) not in self._synced_pids:
                 self.pending_rejoin[msg.sender] = msg.pid
             self.hellos[msg.sender] = msg.pid
             if msg.sender in self.awaiting:

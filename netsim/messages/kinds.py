@@ -57,7 +57,7 @@ __all__ = [
     "FaultCommand",
 ]
 
-WIRE_VERSION = 5
+WIRE_VERSION = 6
 MAX_AGENT = 4095
 
 # Addresses besides agent indices (>= 0).
@@ -396,10 +396,14 @@ class Ack(Message):
 @register
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Hello(Message):
-    """Agent -> coordinator on start."""
+    """Agent -> coordinator on start, and whenever it sees the coordinator (again).
+
+    ``synced`` false: this agent does not know its UAV's state (a restarted process, or one
+    that lost its session or missed stages); the coordinator answers with a :class:`Rejoin`."""
 
     KIND: ClassVar[str] = "hello"
     pid: int = spec(Int(lo=1, hi=2**31 - 1))
+    synced: bool = spec(Bool(), True)
 
 
 @register
