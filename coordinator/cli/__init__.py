@@ -6,6 +6,8 @@
     ``mission``, ``netsim`` and ``agent``.
 :mod:`coordinator.cli.fault_commands`
     ``fault``: live faults for a running mission.
+:mod:`coordinator.cli.deploy_commands`
+    ``deploy``: a mission as a Compose project (``deploy compose``).
 :mod:`coordinator.cli.output`, :mod:`coordinator.cli.progress`
     JSON and tables; the stderr progress bar.
 :mod:`coordinator.cli.plane_figure`
