@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import pytest
 
-KINDS = ("unit", "memory", "processes")
+KINDS = ("unit", "memory", "processes", "containers")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
