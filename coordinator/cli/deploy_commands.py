@@ -7,7 +7,8 @@ Usage::
 
 writes DIR (see :mod:`coordinator.deploy.bundle`); ``cd DIR && docker-compose up
 --abort-on-container-exit --exit-code-from coordinator`` then flies the mission and leaves the
-coordinator's JSON report in ``DIR/report.json``. The inputs are checked as ``coopsearch mission``
+coordinator's JSON report in ``DIR/report.json`` (``docker stack deploy -c DIR/stack.yaml NAME``
+flies it on a swarm). The inputs are checked as ``coopsearch mission``
 checks them, so a bad scenario, stage count or fault schedule fails here (exit 2, one line),
 not in a container. Needs no Docker engine.
 
@@ -49,7 +50,15 @@ def _configure_deploy(p: argparse.ArgumentParser) -> None:
 
 
 def _run_deploy(args: argparse.Namespace) -> int:
-    from coordinator.deploy import ComposeConfig, DeployError, compose_document, dump_compose, scenario_inputs, write_bundle
+    from coordinator.deploy import (
+        ComposeConfig,
+        DeployError,
+        compose_document,
+        dump_compose,
+        scenario_inputs,
+        stack_document,
+        write_bundle,
+    )
     from coordinator.deploy.bundle import check_target
     from coordinator.mission import mission_setup
     from coordinator.mission.crashes import crash_plan, disconnect_plan
@@ -73,10 +82,14 @@ def _run_deploy(args: argparse.Namespace) -> int:
     cfg = ComposeConfig(mission=mission, n_agents=setup.world.n_vehicles, image=args.image, algorithm=args.algorithm,
                         stages=args.stages if scenario.world == "lattice" else None, seed=args.seed,
                         faults=args.faults is not None, user=user)
-    header = (f"coopsearch mission {mission}: the netsim, {cfg.n_agents} agents and the coordinator "
-              f"({args.algorithm}, seed {args.seed}).\nRun from this directory: {RUN_HINT}\n"
-              "The coordinator's JSON report: report.json.")
-    bundle = write_bundle(out, compose_text=dump_compose(compose_document(cfg), header=header),
+    about = (f"coopsearch mission {mission}: the netsim, {cfg.n_agents} agents and the coordinator "
+             f"({args.algorithm}, seed {args.seed}).\n")
+    report = "The coordinator's JSON report: report.json (out/report.json)."
+    bundle = write_bundle(out, compose_text=dump_compose(compose_document(cfg), header=f"{about}Run from this directory: "
+                                                         f"{RUN_HINT}\n{report}"),
+                          stack_text=dump_compose(stack_document(cfg), header=f"{about}On a swarm manager, from this "
+                                                  f"directory: docker stack deploy -c stack.yaml {mission}\n{report}\n"
+                                                  f"When the coordinator's task is Complete: docker stack rm {mission}"),
                           scenario=Path(args.scenario), inputs=scenario_inputs(scenario),
                           faults=None if args.faults is None else Path(args.faults),
                           owner_uid=uid if uid != os.getuid() else None, force=args.force)

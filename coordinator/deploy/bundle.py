@@ -2,7 +2,8 @@
 
 :func:`write_bundle` lays out::
 
-    DIR/compose.yaml        the services (coordinator.deploy.compose)
+    DIR/compose.yaml        the services (coordinator.deploy.compose), for docker-compose
+    DIR/stack.yaml          the same for docker stack deploy (a swarm)
     DIR/scenario.toml       a copy of the scenario, and the files it reads at the same relative paths
     DIR/faults.toml         the fault schedule, if any
     DIR/key                 the mission's HMAC key: 64 hex digits, mode 0600, owned by the containers' user
@@ -25,9 +26,10 @@ from pathlib import Path, PurePosixPath
 
 from .compose import FAULTS_FILE, KEY_FILE, OUT_DIR, REPORT_FILE, SCENARIO_FILE, DeployError
 
-__all__ = ["COMPOSE_FILE", "Bundle", "check_target", "write_bundle", "write_key"]
+__all__ = ["COMPOSE_FILE", "STACK_FILE", "Bundle", "check_target", "write_bundle", "write_key"]
 
 COMPOSE_FILE = "compose.yaml"
+STACK_FILE = "stack.yaml"
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,7 @@ class Bundle:
 
     root: Path
     compose: Path
+    stack: Path
     key: Path
     report: Path
 
@@ -70,14 +73,14 @@ def _copy(src: Path, dst: Path) -> None:
     dst.chmod(0o644)
 
 
-def write_bundle(out: Path, *, compose_text: str, scenario: Path, inputs: Sequence[PurePosixPath] = (),
+def write_bundle(out: Path, *, compose_text: str, stack_text: str, scenario: Path, inputs: Sequence[PurePosixPath] = (),
                  faults: Path | None = None, owner_uid: int | None = None, force: bool = False) -> Bundle:
     """Write the mission directory ``out`` (see the module docstring).
 
     Parameters
     ----------
-    compose_text : str
-        The Compose file.
+    compose_text, stack_text : str
+        The Compose file, for docker-compose and for docker stack deploy.
     scenario : Path
         The scenario file; ``inputs`` are the files it reads, relative to its directory.
     faults : Path, optional
@@ -92,7 +95,7 @@ def write_bundle(out: Path, *, compose_text: str, scenario: Path, inputs: Sequen
         A bad target, or an input that cannot be read or written (one line).
     """
     check_target(out, force=force)
-    reserved = {COMPOSE_FILE, SCENARIO_FILE, FAULTS_FILE, KEY_FILE, OUT_DIR, REPORT_FILE}
+    reserved = {COMPOSE_FILE, STACK_FILE, SCENARIO_FILE, FAULTS_FILE, KEY_FILE, OUT_DIR, REPORT_FILE}
     for rel in inputs:
         if rel.parts[0] in reserved:
             raise DeployError(f"{scenario}: reads {rel}, a name the mission directory keeps for its own files")
@@ -114,9 +117,9 @@ def write_bundle(out: Path, *, compose_text: str, scenario: Path, inputs: Sequen
         if link.is_symlink() or link.exists():
             link.unlink()
         link.symlink_to(f"{OUT_DIR}/{REPORT_FILE}")
-        compose = root / COMPOSE_FILE
-        compose.write_text(compose_text, encoding="utf-8")
-        compose.chmod(0o644)
+        for name, text in ((COMPOSE_FILE, compose_text), (STACK_FILE, stack_text)):
+            (root / name).write_text(text, encoding="utf-8")
+            (root / name).chmod(0o644)
     except OSError as exc:
         raise DeployError(f"--out {out}: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": ")) from exc
-    return Bundle(root, compose, root / KEY_FILE, link)
+    return Bundle(root, root / COMPOSE_FILE, root / STACK_FILE, root / KEY_FILE, link)

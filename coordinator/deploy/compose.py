@@ -1,8 +1,9 @@
 """A mission as a Compose project: the netsim, one service per agent and the coordinator.
 
 :func:`compose_document` turns a :class:`ComposeConfig` into the Compose file's document (a
-plain dict, written as YAML by :func:`dump_compose`); it touches no file, clock or engine, so
-what a deployment runs is testable as data. :func:`scenario_inputs` names the files a scenario
+plain dict, written as YAML by :func:`dump_compose`), :func:`stack_document` into the same for
+``docker stack deploy``; they touch no file, clock or engine, so what a deployment runs is
+testable as data. :func:`scenario_inputs` names the files a scenario
 reads besides itself, which travel with it into the mission directory.
 
 The document uses the Compose Specification without a ``version:`` key, which both Compose v1
@@ -43,6 +44,7 @@ __all__ = [
     "dump_compose",
     "netsim_command",
     "scenario_inputs",
+    "stack_document",
 ]
 
 #: Where every service sees the mission directory (read-only).
@@ -179,9 +181,31 @@ def compose_document(cfg: ComposeConfig) -> dict[str, Any]:
     services[COORDINATOR_SERVICE] = coordinator
     return _literal({
         "services": services,
-        "networks": {"mission": {"name": f"coopsearch-{cfg.mission}", "driver": "bridge",
+        "networks": {"mission": {"name": f"coopsearch-{cfg.mission}",
                                  "labels": {MISSION_LABEL: cfg.mission}}},
     })
+
+
+def stack_document(cfg: ComposeConfig) -> dict[str, Any]:
+    """The same mission for ``docker stack deploy`` (a swarm), as a YAML-ready dict.
+
+    The stack's loader refuses ``depends_on`` conditions (it takes a plain list, and ignores it)
+    and ``restart``, so the start-up order rests on retries instead: the netsim and the agents are
+    restarted on failure (an agent that found no router yet), the coordinator never (a finished
+    mission is not flown again; it retries its own connection for up to 60 s). The netsim is
+    reached through DNS round robin (``endpoint_mode: dnsrr``): the name resolves to its task's
+    own address, where the default virtual IP needs the kernel's IPVS, which not every host has.
+    """
+    doc = compose_document(cfg)
+    for name, svc in doc["services"].items():
+        svc.pop("depends_on", None)
+        svc.pop("restart", None)
+        if name == COORDINATOR_SERVICE:
+            svc["deploy"] = {"restart_policy": {"condition": "none"}}
+        else:
+            svc["deploy"] = {"restart_policy": {"condition": "on-failure", "delay": "2s", "max_attempts": 10}}
+    doc["services"][NETSIM_SERVICE]["deploy"]["endpoint_mode"] = "dnsrr"
+    return doc
 
 
 def _literal(value: Any) -> Any:

@@ -7,6 +7,7 @@ import json
 import os
 import re
 import secrets
+import shutil
 import stat
 import subprocess
 import sys
@@ -16,9 +17,10 @@ from typing import Any
 
 import pytest
 import yaml
+from _wait import poll_until
 
 from coordinator.cli.app import main
-from coordinator.deploy import ComposeConfig, DeployError, compose_document, dump_compose
+from coordinator.deploy import ComposeConfig, DeployError, compose_document, dump_compose, stack_document
 from coordinator.deploy.compose import MISSION_DIR, PART_LABEL
 from coordinator.mission.docker_engine import DEFAULT_IMAGE, MISSION_LABEL, container_user
 
@@ -119,6 +121,22 @@ def test_the_yaml_reads_back_as_the_document_with_compose_literal_dollars() -> N
 
 
 @pytest.mark.unit
+def test_the_stack_variant_starts_by_retries_and_flies_the_mission_once() -> None:
+    cfg = ComposeConfig(mission="alpha", n_agents=2, stages=3)
+    compose, stack = compose_document(cfg), stack_document(cfg)
+    assert list(stack["services"]) == list(compose["services"])
+    for name, svc in stack["services"].items():
+        assert "depends_on" not in svc and "restart" not in svc  # the stack's loader refuses or ignores them
+        policy = svc["deploy"]["restart_policy"]["condition"]
+        assert policy == ("none" if name == "coordinator" else "on-failure")
+        assert svc["command"] == compose["services"][name]["command"]
+        assert svc["volumes"] == compose["services"][name]["volumes"]
+        assert svc["labels"] == compose["services"][name]["labels"]
+    assert stack["services"]["netsim"]["deploy"]["endpoint_mode"] == "dnsrr"
+    assert stack["networks"] == compose["networks"]
+
+
+@pytest.mark.unit
 def test_a_team_of_no_agents_is_refused() -> None:
     with pytest.raises(DeployError):
         compose_document(ComposeConfig(mission="alpha", n_agents=0))
@@ -144,8 +162,9 @@ def test_the_directory_holds_the_scenario_its_field_the_faults_and_a_fresh_key(
     assert key.stat().st_uid == uid and (out / "out").stat().st_uid == uid
     assert all(svc["user"] == user for svc in doc["services"].values())
     assert os.readlink(out / "report.json") == "out/report.json"
-    text = (out / "compose.yaml").read_text()
-    assert key.read_text().strip() not in text
+    for name in ("compose.yaml", "stack.yaml"):
+        assert key.read_text().strip() not in (out / name).read_text()
+    assert yaml.safe_load((out / "stack.yaml").read_text())["services"]["netsim"]["deploy"]["endpoint_mode"] == "dnsrr"
     assert "--algorithm best-leader" in " ".join(doc["services"]["coordinator"]["command"])
     assert doc["services"]["netsim"]["labels"][MISSION_LABEL] == "bravo"
     # Two generations, two keys.
@@ -268,9 +287,10 @@ def _compared(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def _left_behind(client: Any, mission: str) -> list[str]:
+    """Containers and networks of ``mission`` (listed without inspecting each, which races their removal)."""
     label = {"label": f"{MISSION_LABEL}={mission}"}
-    return ([c.name for c in client.containers.list(all=True, filters=label)]
-            + [n.name for n in client.networks.list(filters=label)])
+    return ([c["Names"][0] for c in client.api.containers(all=True, filters=label)]
+            + [n["Name"] for n in client.api.networks(filters=label)])
 
 
 @pytest.mark.containers
@@ -285,6 +305,12 @@ def test_a_compose_mission_reports_what_the_same_mission_in_processes_does(
     finally:
         subprocess.run(["docker-compose", "down", "-v"], cwd=out, capture_output=True, text=True, timeout=120)
     assert up.returncode == 0, up.stdout[-2000:] + up.stderr[-2000:]
+    _assert_reports_as_in_processes(out, seed, stages)
+    assert _left_behind(docker_engine, mission) == []
+
+
+def _assert_reports_as_in_processes(out: Path, seed: int, stages: int) -> None:
+    """The report in ``out`` is that of the same mission flown by ``coopsearch mission`` (OS processes)."""
     assert (out / "report.json").is_file()
     report = json.loads((out / "report.json").read_text())
     assert report["processes"]["endpoint"] == "tcp/netsim:7447"
@@ -298,4 +324,64 @@ def test_a_compose_mission_reports_what_the_same_mission_in_processes_does(
     assert _compared(report) == _compared(fresh)
     sent, fresh_sent = report["messages"]["totals"]["sent"], fresh["messages"]["totals"]["sent"]
     assert fresh_sent <= sent * SAME_TRAFFIC and sent <= fresh_sent * SAME_TRAFFIC, (sent, fresh_sent)
-    assert _left_behind(docker_engine, mission) == []
+
+
+@pytest.fixture
+def swarm(docker_engine: Any) -> Iterator[Any]:
+    """A swarm manager: this engine's, or one made of it for the test (and left afterwards)."""
+    if shutil.which("docker") is None:
+        pytest.skip("no docker command (docker stack deploy)")
+    node = docker_engine.info().get("Swarm", {})
+    state = node.get("LocalNodeState")
+    if state == "active":
+        if not node.get("ControlAvailable"):
+            pytest.skip("this engine is a swarm worker, not a manager")
+        yield docker_engine
+        return
+    if state != "inactive":
+        pytest.skip(f"this engine's swarm is {state}")
+    had_bridge = bool(docker_engine.networks.list(names=["docker_gwbridge"]))
+    init = subprocess.run(["docker", "swarm", "init", "--advertise-addr", "127.0.0.1"], capture_output=True, text=True,
+                          timeout=120)
+    if init.returncode != 0:
+        pytest.skip(f"docker swarm init: {init.stderr.strip()}")
+    try:
+        yield docker_engine
+    finally:
+        subprocess.run(["docker", "swarm", "leave", "--force"], capture_output=True, text=True, timeout=120)
+        if not had_bridge:  # swarm init made it, leaving does not remove it
+            subprocess.run(["docker", "network", "rm", "docker_gwbridge"], capture_output=True, text=True, timeout=60)
+
+
+def _task_state(client: Any, service: str) -> str:
+    services = client.services.list(filters={"name": service})
+    tasks = services[0].tasks() if services else []
+    return str(tasks[0]["Status"]["State"]) if tasks else ""
+
+
+@pytest.mark.containers
+def test_the_stack_variant_flies_the_mission_on_a_swarm(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                                             swarm: Any) -> None:
+    mission = f"stack{secrets.token_hex(3)}"
+    out = tmp_path / mission
+    seed, stages = 5, 8
+    _generate(capsys, out, "--seed", seed, "--stages", stages, "--mission", mission)
+    try:
+        deploy = subprocess.run(["docker", "stack", "deploy", "-c", "stack.yaml", mission], cwd=out,
+                                capture_output=True, text=True, timeout=120)
+        assert deploy.returncode == 0, deploy.stderr
+        ended = {"complete", "failed", "rejected", "shutdown", "orphaned"}
+        state = poll_until(lambda: (s := _task_state(swarm, f"{mission}_coordinator")) in ended and s, 300)
+    finally:
+        subprocess.run(["docker", "stack", "rm", mission], capture_output=True, text=True, timeout=120)
+        gone = poll_until(lambda: not _left_behind(swarm, mission), 120)
+    assert state == "complete", subprocess.run(["docker", "service", "logs", f"{mission}_coordinator"],
+                                               capture_output=True, text=True).stderr[-2000:]
+    assert gone, _left_behind(swarm, mission)
+    # A swarm starts the services in no order: the coordinator is often up before the agents,
+    # which retry until the router answers. Started so, stage 0 was seen to go to the autopilot's
+    # contingency (its beacons dropped for range), so the flight is checked for being whole and
+    # safe here, not for matching the centralised plans as the ordered Compose start-up does.
+    report = json.loads((out / "report.json").read_text())
+    assert report["stages"] == stages and len(report["trajectory"]) == stages + 1
+    assert report["violations"] == [] and report["processes"]["endpoint"] == "tcp/netsim:7447"
