@@ -256,25 +256,9 @@ TIMING_KINDS = {"ack"}
 
 
 @pytest.fixture
-def docker_engine() -> Iterator[Any]:
-    """The engine's client, if one answers and has the image; else skip with the reason."""
-    try:
-        import docker
-        from docker.errors import DockerException, ImageNotFound
-    except ImportError:  # pragma: no cover - a dependency of the package
-        pytest.skip("no docker package")
-    try:
-        client = docker.from_env(timeout=30)
-        client.ping()
-    except Exception as exc:  # noqa: BLE001 - whatever the reason, no engine answers
-        pytest.skip(f"no Docker engine answers: {type(exc).__name__}")
-    try:
-        client.images.get(DEFAULT_IMAGE)
-    except (ImageNotFound, DockerException) as exc:
-        client.close()
-        pytest.skip(f"image {DEFAULT_IMAGE} is missing (make image): {type(exc).__name__}")
-    yield client
-    client.close()
+def docker_engine(docker_image: Any) -> Any:
+    """The engine's client, with an image of this tree (tests/conftest.py: skipped, or failed on CI, if not)."""
+    return docker_image
 
 
 def _compared(report: dict[str, Any]) -> dict[str, Any]:
