@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, str] = {
     "distributed": "bench.distributed",
     "faults": "bench.faults",
     "transport": "bench.transport",
+    "containers": "bench.containers",
 }
 
 

@@ -55,7 +55,6 @@ def _run_deploy(args: argparse.Namespace) -> int:
         DeployError,
         compose_document,
         dump_compose,
-        scenario_inputs,
         stack_document,
         write_bundle,
     )
@@ -65,6 +64,7 @@ def _run_deploy(args: argparse.Namespace) -> int:
     from netsim.errors import NetsimError
     from netsim.keys import validate_mission
     from scenario import load_scenario
+    from scenario.inputs import scenario_inputs
 
     mission = args.mission if args.mission is not None else f"m{secrets.token_hex(4)}"
     try:

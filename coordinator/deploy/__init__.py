@@ -8,7 +8,7 @@
 """
 
 from .bundle import COMPOSE_FILE, STACK_FILE, Bundle, write_bundle
-from .compose import ComposeConfig, DeployError, compose_document, dump_compose, scenario_inputs, stack_document
+from .compose import ComposeConfig, DeployError, compose_document, dump_compose, stack_document
 
 __all__ = [
     "COMPOSE_FILE",
@@ -18,7 +18,6 @@ __all__ = [
     "DeployError",
     "compose_document",
     "dump_compose",
-    "scenario_inputs",
     "stack_document",
     "write_bundle",
 ]

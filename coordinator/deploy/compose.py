@@ -3,7 +3,7 @@
 :func:`compose_document` turns a :class:`ComposeConfig` into the Compose file's document (a
 plain dict, written as YAML by :func:`dump_compose`), :func:`stack_document` into the same for
 ``docker stack deploy``; they touch no file, clock or engine, so what a deployment runs is
-testable as data. :func:`scenario_inputs` names the files a scenario
+testable as data. :func:`scenario.inputs.scenario_inputs` names the files a scenario
 reads besides itself, which travel with it into the mission directory.
 
 The document uses the Compose Specification without a ``version:`` key, which both Compose v1
@@ -20,12 +20,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath
+from pathlib import PurePosixPath
 from typing import Any
 
 from coordinator.errors import CoordinatorError
 from coordinator.mission.docker_engine import DEFAULT_IMAGE, IMAGE_UID, MISSION_LABEL
-from scenario import Scenario
 
 __all__ = [
     "ComposeConfig",
@@ -43,7 +42,6 @@ __all__ = [
     "coordinator_command",
     "dump_compose",
     "netsim_command",
-    "scenario_inputs",
     "stack_document",
 ]
 
@@ -231,30 +229,3 @@ def dump_compose(document: Mapping[str, Any], *, header: str = "") -> str:
     body = yaml.dump(dict(document), Dumper=_Dumper, sort_keys=False, default_flow_style=False, width=1000)
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
     return "\n".join([*lines, body]) if lines else body
-
-
-def scenario_inputs(scenario: Scenario) -> list[PurePosixPath]:
-    """The files ``scenario`` reads besides itself (a lattice's CSV field), relative to its directory.
-
-    Raises
-    ------
-    DeployError
-        A file outside the scenario's directory (an absolute name, or one through ``..``): the
-        copy in the mission directory could not find it.
-    """
-    lattice = scenario.lattice
-    if lattice is None or lattice.field.random is not None:
-        return []
-    name = lattice.field.source
-    rel = PurePosixPath(Path(name).as_posix())
-    base = scenario.path.parent if scenario.path is not None else Path(".")
-    inside = not rel.is_absolute() and ".." not in rel.parts
-    if inside:
-        try:
-            (base / rel).resolve().relative_to(base.resolve())
-        except ValueError:
-            inside = False
-    if not inside:
-        raise DeployError(f"{scenario.source}: lattice.field: {name!r} is outside the scenario's directory; "
-                          "copy it next to the scenario")
-    return [rel]

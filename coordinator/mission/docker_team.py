@@ -7,7 +7,8 @@ name. After start-up it is a :class:`~coordinator.mission.process_team.ZenohTeam
 other: the same protocols, faults and report.
 
 * The mission key reaches the containers as a read-only mounted file of mode 0600 (never in
-  an environment variable or on a command line: ``docker inspect`` shows both).
+  an environment variable or on a command line: ``docker inspect`` shows both), beside copies
+  of the scenario and the files it reads, the fault schedule and the shared pair cache.
 * Each container's stdin is attached to this process and closes with it (``StdinOnce``): if
   the coordinator dies, every part exits by itself, as spawned processes do. Everything
   carries the mission's labels; :meth:`close` removes it all, and a later mission removes what
@@ -31,6 +32,8 @@ from typing import Any
 
 from coordinator.errors import CoordinatorError
 from netsim.zenoh_transport import free_tcp_port
+from scenario import load_scenario
+from scenario.inputs import scenario_inputs
 
 from .crashes import NETSIM_PART
 from .docker_engine import (
@@ -65,7 +68,6 @@ _MISSION_DIR = "/mission"
 AGENT_ZENOH = {"transport": {"link": {"tx": {"lease": 3000, "keep_alive": 4}}},
                "connect": {"retry": {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2}}}
 ROUTER_ZENOH = {"transport": {"link": {"tx": {"queue": {"congestion_control": {"block": {"wait_before_close": 500_000}}}}}}}
-_SCENARIO_DIR = "/scenario"
 
 
 class DockerTeam(ZenohTeam):
@@ -153,6 +155,16 @@ class DockerTeam(ZenohTeam):
         for name, conf in (("zenoh-agent.json5", AGENT_ZENOH), ("zenoh-router.json5", ROUTER_ZENOH)):
             (work / name).write_text(json.dumps(conf, indent=2) + "\n")
             (work / name).chmod(0o644)
+        # The scenario and what it reads, copied: its own directory may be private to this user.
+        scenario_dir = work / "scenario"
+        scenario_dir.mkdir(mode=0o755)
+        source = Path(str(setup.scenario_path))
+        shutil.copy(source, scenario_dir / source.name)
+        for rel in scenario_inputs(load_scenario(source)):
+            (scenario_dir / rel).parent.mkdir(mode=0o755, parents=True, exist_ok=True)
+            shutil.copy(source.parent / rel, scenario_dir / rel)
+        for p in scenario_dir.rglob("*"):
+            p.chmod(0o755 if p.is_dir() else 0o644)
         pairs = work / "pairs"
         pairs.mkdir(mode=0o755)
         setup.world.share_precomputed(str(pairs))
@@ -161,14 +173,12 @@ class DockerTeam(ZenohTeam):
         return work
 
     def _volumes(self) -> dict[str, dict[str, str]]:
-        assert self._setup is not None and self._setup.scenario_path is not None and self._workdir is not None
-        scenario_dir = str(Path(self._setup.scenario_path).resolve().parent)
-        return {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"},
-                scenario_dir: {"bind": _SCENARIO_DIR, "mode": "ro"}}
+        assert self._workdir is not None
+        return {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"}}
 
     def _scenario_arg(self) -> str:
         assert self._setup is not None and self._setup.scenario_path is not None
-        return f"{_SCENARIO_DIR}/{Path(self._setup.scenario_path).name}"
+        return f"{_MISSION_DIR}/scenario/{Path(self._setup.scenario_path).name}"
 
     def _create(self, name: str, command: list[str], **kwargs: Any) -> Any:
         """Create and start one part, its stdin attached to this process (closed with it)."""
