@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench install clean
+.PHONY: demo test test-fast lint bench install clean base-image image
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,17 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench
+
+# Containers. `make image` builds coopsearch:VERSION and coopsearch:latest offline from a wheelhouse
+# of this tree (skipped when nothing changed); without a registry, build the base from Debian's
+# packages first: `make base-image image BASE_IMAGE=coopsearch-base:bookworm`.
+BASE_IMAGE ?= python:3.11-slim
+
+base-image:
+	bash deploy/image/base-image.sh
+
+image: $(STAMP)
+	$(BIN)/python deploy/image/build.py --base-image $(BASE_IMAGE)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,6 +18,8 @@ pytestmark = pytest.mark.containers
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "examples" / "scenario.toml"
+#: Stages of the flights that compare runtimes: enough for every protocol's rounds and range drops.
+STAGES = 10
 
 
 def _leftovers(client: Any, mission: str) -> list[str]:
@@ -31,8 +33,8 @@ def test_a_container_mission_flies_as_the_process_runtime_and_the_centralised_pl
                                                                                     algorithm: str) -> None:
     scenario = load_scenario(SCENARIO)
     assert team_world(scenario).n_vehicles == 4
-    in_containers = run_mission(scenario, algorithm, team=DockerTeam(image=TEST_IMAGE), seed=3).to_json()
-    as_processes = run_mission(scenario, algorithm, team=SpawnedTeam(), seed=3).to_json()
+    in_containers = run_mission(scenario, algorithm, team=DockerTeam(image=TEST_IMAGE), seed=3, stages=STAGES).to_json()
+    as_processes = run_mission(scenario, algorithm, team=SpawnedTeam(), seed=3, stages=STAGES).to_json()
     assert in_containers["processes"]["runtime"] == "docker"
     assert in_containers["matches_centralised"], in_containers["first_divergence"]
     assert in_containers["trajectory"] == in_containers["centralised"]["trajectory"]
@@ -42,11 +44,11 @@ def test_a_container_mission_flies_as_the_process_runtime_and_the_centralised_pl
     assert _leftovers(docker_image, in_containers["mission"]) == []
 
 
-def _fly_with(tmp_path: Path, schedule: str, docker_image: Any) -> dict[str, Any]:
+def _fly_with(tmp_path: Path, schedule: str, docker_image: Any, stages: int) -> dict[str, Any]:
     faults = tmp_path / "faults.toml"
     faults.write_text(schedule)
     report = run_mission(load_scenario(SCENARIO), "optimal", team=DockerTeam(image=TEST_IMAGE), faults=faults,
-                         period_s=0.5, budget_s=1.0).to_json()
+                         period_s=0.5, budget_s=1.0, stages=stages).to_json()
     assert report["violations"] == []
     assert _leftovers(docker_image, report["mission"]) == []
     return report
@@ -57,27 +59,27 @@ def _events(report: dict[str, Any]) -> list[tuple[int, str]]:
 
 
 def test_a_crashed_container_is_killed_and_a_new_one_rejoins(docker_image: Any, tmp_path: Path) -> None:
-    report = _fly_with(tmp_path, '[[fault]]\nkind = "crash"\nagent = 2\nfrom_stage = 3\nuntil_stage = 6\n', docker_image)
+    report = _fly_with(tmp_path, '[[fault]]\nkind = "crash"\nagent = 2\nfrom_stage = 3\nuntil_stage = 6\n', docker_image, 10)
     events = _events(report)
     assert any(k == 3 and "agent 2 crashed (container" in e for k, e in events), events
     assert any(k == 6 and "agent 2 restarted (container" in e for k, e in events), events
     assert (6, "agent 2 rejoined") in events
     assert report["processes"]["restarted"] == [f"coopsearch-{report['mission']}-agent-2-r1"]
     flown = report["contingency_stages"]["2"]
-    assert {3, 4, 5} <= set(flown) and max(flown) < 19  # it plans again after its window
+    assert {3, 4, 5} <= set(flown) and max(flown) < 9  # it plans again after its window
 
 
 def test_a_disconnected_agent_flies_its_contingency_and_plans_again_once_back(docker_image: Any,
                                                                              tmp_path: Path) -> None:
     report = _fly_with(tmp_path, '[[fault]]\nkind = "disconnect"\nagent = 1\nfrom_stage = 4\nuntil_stage = 9\n',
-                       docker_image)
+                       docker_image, 14)
     events = _events(report)
     assert any(k == 4 and e.startswith("agent 1 disconnected (container") for k, e in events), events
     assert any(k == 9 and e.startswith("agent 1 reconnected") for k, e in events), events
     rejoined = [k for k, e in events if e == "agent 1 rejoined"]
     assert rejoined and rejoined[0] >= 9, events
     flown = set(report["contingency_stages"]["1"])
-    assert set(range(4, 9)) <= flown and 19 not in flown  # it plans again
+    assert set(range(4, 9)) <= flown and 13 not in flown  # it plans again
     assert {int(k) for k in report["missing_commits"]} >= set(range(4, 9))
     assert report["faults"]["applied"][0]["kind"] == "disconnect"
 
@@ -85,13 +87,13 @@ def test_a_disconnected_agent_flies_its_contingency_and_plans_again_once_back(do
 def test_a_netsim_outage_grounds_the_team_on_contingencies_and_planning_resumes(docker_image: Any,
                                                                                 tmp_path: Path) -> None:
     report = _fly_with(tmp_path, '[[fault]]\nkind = "disconnect"\nnetsim = true\nfrom_stage = 4\nuntil_stage = 7\n',
-                       docker_image)
+                       docker_image, 12)
     events = _events(report)
     assert any(k == 4 and e.startswith("the netsim disconnected") for k, e in events), events
     assert any(k == 7 and e.startswith("the netsim reconnected") for k, e in events), events
     for agent in range(4):
         flown = set(report["contingency_stages"][str(agent)])
-        assert set(range(4, 7)) <= flown and 19 not in flown, (agent, sorted(flown))
+        assert set(range(4, 7)) <= flown and 11 not in flown, (agent, sorted(flown))
         assert any(e == f"agent {agent} rejoined" and k >= 7 for k, e in events), events
 
 
@@ -124,3 +126,32 @@ def test_an_image_of_another_version_is_refused_naming_both(docker_image: Any) -
         docker_image.images.remove("coopsearch-test:other-version", force=True)
     assert status == 2 and err.strip().count("\n") == 0, err
     assert "is coopsearch 0.0.1 (wire 1)" in err and f"this coordinator is coopsearch {project_version()}" in err
+
+
+def test_a_killed_coordinators_containers_exit_and_the_next_mission_removes_them(docker_image: Any) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from coordinator.mission.docker_engine import sweep_leftovers
+
+    p = subprocess.Popen([sys.executable, "-m", "coordinator.cli", "mission", str(SCENARIO), "--runtime", "docker",
+                          "--image", TEST_IMAGE, "--period", "1", "--mission", "killedcoord"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_leftovers(docker_image, "killedcoord")) < 6 and time.monotonic() < deadline:  # 5 containers, a network
+            time.sleep(0.2)
+        assert len(_leftovers(docker_image, "killedcoord")) == 6
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    label = f"{MISSION_LABEL}=killedcoord"
+    deadline = time.monotonic() + 30  # their stdin closed with the coordinator: each part exits by itself
+    while docker_image.containers.list(filters={"label": label}) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert docker_image.containers.list(filters={"label": label}) == []  # none still running
+    removed = sweep_leftovers(docker_image)  # what the next mission does first
+    assert "coopsearch-killedcoord" in removed
+    assert _leftovers(docker_image, "killedcoord") == []
