@@ -17,9 +17,9 @@ from typing import Any
 
 import pytest
 import yaml
+from _cli import one_line_error, run
 from _wait import poll_until
 
-from coordinator.cli.app import main
 from coordinator.deploy import ComposeConfig, DeployError, compose_document, dump_compose, stack_document
 from coordinator.deploy.compose import MISSION_DIR, PART_LABEL
 from coordinator.mission.docker_engine import DEFAULT_IMAGE, MISSION_LABEL, container_user
@@ -27,19 +27,6 @@ from coordinator.mission.docker_engine import DEFAULT_IMAGE, MISSION_LABEL, cont
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 RUN = ["docker-compose", "up", "--abort-on-container-exit", "--exit-code-from", "coordinator"]
-
-
-def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def _one_line_error(err: str) -> str:
-    assert "Traceback" not in err
-    lines = err.strip("\n").splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def _generate(capsys: pytest.CaptureFixture[str], out: Path, *extra: object,
@@ -231,7 +218,7 @@ def test_bad_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str], tm
     argv: list[object] = ["deploy", "compose", scenario, *(["--out", out] if case != "no-out" else []), *extra]
     code, stdout, err = run(capsys, *argv)
     assert code == 2, err
-    line = _one_line_error(err)
+    line = one_line_error(err)
     assert line.startswith("coopsearch: error:")
     if case == "outside":
         assert "outside the scenario's directory" in line

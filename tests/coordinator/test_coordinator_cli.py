@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _cli import one_line_error, run
 from _coordinator_checks import grid_field, lattice_return, lattice_scenario, path_violation, write, write_json
 
 import coordinator.cli.app as cli
@@ -20,19 +21,6 @@ from coordinator.cli.app import DEMO_ALGORITHMS, main
 from coordinator.cli.progress import Progress
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-
-
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def _one_line_error(err: str) -> str:
-    assert "Traceback" not in err
-    lines = err.strip("\n").splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 # --- plan ------------------------------------------------------------------------------
@@ -256,7 +244,7 @@ def test_bad_problem_exits_2_naming_the_key(
     p = write_json(tmp_path, "bad.json", problem)
     code, out, err = run(capsys, "plan", p, "--json")
     assert code == 2 and out == ""
-    line = _one_line_error(err)
+    line = one_line_error(err)
     assert f"{p}: {key}: " in line, line
 
 
@@ -274,7 +262,7 @@ def test_malformed_json_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[st
     p = tmp_path / "bad.json"
     p.write_text(text)
     code, _, err = run(capsys, "plan", p)
-    assert code == 2 and fragment in _one_line_error(err)
+    assert code == 2 and fragment in one_line_error(err)
 
 
 def _scenario_dir(tmp_path: Path) -> Path:
@@ -307,7 +295,7 @@ def test_bad_scenario_exits_2(
     p.write_text(text.replace(old, new, 1))
     code, out, err = run(capsys, "simulate", p, "--json")
     assert code == 2 and out == ""
-    assert fragment in _one_line_error(err)
+    assert fragment in one_line_error(err)
 
 
 @pytest.mark.unit
@@ -318,11 +306,11 @@ def test_bad_csv_exits_2_naming_the_line(tmp_path: Path, capsys: pytest.CaptureF
     lines[6] = lines[6].replace("0.0", "0.0.1", 1)
     csv.write_text("\n".join(lines) + "\n")
     code, _, err = run(capsys, "simulate", p)
-    assert code == 2 and "field.csv line 7: column 1 '0.0.1' is not a number" in _one_line_error(err)
+    assert code == 2 and "field.csv line 7: column 1 '0.0.1' is not a number" in one_line_error(err)
     lines[6] = "0.0,0.0"
     csv.write_text("\n".join(lines) + "\n")
     code, _, err = run(capsys, "simulate", p)
-    assert code == 2 and "field.csv line 7: 2 values, expected 16" in _one_line_error(err)
+    assert code == 2 and "field.csv line 7: 2 values, expected 16" in one_line_error(err)
 
 
 @pytest.mark.parametrize(
@@ -342,7 +330,7 @@ def test_bad_csv_exits_2_naming_the_line(tmp_path: Path, capsys: pytest.CaptureF
 def test_bad_command_lines_exit_2(capsys: pytest.CaptureFixture[str], argv: list[str], fragment: str) -> None:
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
-    assert fragment in _one_line_error(err)
+    assert fragment in one_line_error(err)
 
 
 @pytest.mark.unit
@@ -357,11 +345,11 @@ def test_plane_scenarios_dispatch_to_the_plane_world(tmp_path: Path, capsys: pyt
     assert again["team_return"] == planned["team_return"] and again["choices"] == planned["choices"]
     bad = write(tmp_path, "plane.toml", "[plane]\nk = 5\n")
     code, _, err = run(capsys, "simulate", bad)
-    assert code == 2 and "plane." in _one_line_error(err)
+    assert code == 2 and "plane." in one_line_error(err)
     code, _, err = run(capsys, "simulate", EXAMPLES / "plane.toml", "--stages", "2")
-    assert code == 2 and "--stages" in _one_line_error(err)
+    assert code == 2 and "--stages" in one_line_error(err)
     code, _, err = run(capsys, "simulate", EXAMPLES / "scenario.toml", "--export-problem", exported)
-    assert code == 2 and "--export-problem" in _one_line_error(err)
+    assert code == 2 and "--export-problem" in one_line_error(err)
 
 
 @pytest.mark.unit
@@ -378,7 +366,7 @@ def test_infeasible_plan_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture[s
     p = write_json(tmp_path, "inf.json", _with(controls=[1], positions=[7, 10]))
     code, out, err = run(capsys, "plan", p, "--json")
     assert code == 3 and out == ""
-    assert _one_line_error(err).startswith("coopsearch: no feasible plan: optimal: ")
+    assert one_line_error(err).startswith("coopsearch: no feasible plan: optimal: ")
 
 
 @pytest.mark.unit
@@ -387,7 +375,7 @@ def test_infeasible_mission_exits_3(tmp_path: Path, capsys: pytest.CaptureFixtur
     # 1-step plan still moves it to (2, 5); at stage 2 even one step leaves the field.
     p = lattice_scenario(tmp_path, np.zeros((6, 6)), positions=[0, 3], lookahead=2, stages=3, controls=(1,))
     code, _, err = run(capsys, "simulate", p)
-    assert code == 3 and "stage 2:" in _one_line_error(err)
+    assert code == 3 and "stage 2:" in one_line_error(err)
 
 
 @pytest.mark.unit
@@ -464,7 +452,7 @@ def test_console_script_subprocess(tmp_path: Path) -> None:
     bad = subprocess.run([exe, "plan", str(p), "--algorithm", "optimal"],
                          capture_output=True, text=True, timeout=60, env=env)
     assert bad.returncode == 2 and bad.stdout == ""
-    assert _one_line_error(bad.stderr).endswith("positions: must be strictly increasing")
+    assert one_line_error(bad.stderr).endswith("positions: must be strictly increasing")
     unknown = subprocess.run([exe, "simulate", str(EXAMPLES / "scenario.toml"), "--algorithm", "nope"],
                              capture_output=True, text=True, timeout=60, env=env)
-    assert unknown.returncode == 2 and "invalid choice" in _one_line_error(unknown.stderr)
+    assert unknown.returncode == 2 and "invalid choice" in one_line_error(unknown.stderr)
