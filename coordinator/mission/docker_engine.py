@@ -157,11 +157,12 @@ def sweep_leftovers(client: Any) -> list[str]:
     from docker.errors import APIError, NotFound
 
     removed = []
-    for container in client.containers.list(all=True, filters={"label": MISSION_LABEL}):
-        if not _owner_alive(container.labels.get(OWNER_LABEL, "")):
+    # Sparse: no inspection per container, which a container removed meanwhile would fail.
+    for container in client.containers.list(all=True, filters={"label": MISSION_LABEL}, sparse=True):
+        if not _owner_alive((container.attrs.get("Labels") or {}).get(OWNER_LABEL, "")):
             try:
                 container.remove(force=True)
-                removed.append(container.name)
+                removed.append((container.attrs.get("Names") or [container.id])[0].lstrip("/"))
             except (NotFound, APIError):
                 pass
     for network in client.networks.list(filters={"label": MISSION_LABEL}):

@@ -138,6 +138,7 @@ class StageClock:
         self.started = False
         self.pending_rejoin: dict[int, int] = {}  # agent -> pid of the process to rejoin
         self._synced_pids: set[tuple[int, int]] = set()
+        self._rejoin_sent: set[int] = set()  # agents sent a Rejoin that no commit has followed yet
         # Latest cumulative refusal counts each agent reported (with its commits).
         self.agent_rejected: dict[int, dict[str, int]] = {}
         self.awaiting: set[int] = set()
@@ -182,6 +183,7 @@ class StageClock:
         events, self._events = self._events, []
         for n, pid in sorted(self.pending_rejoin.items()):
             self._synced_pids.add((n, pid))
+            self._rejoin_sent.add(n)
             rejoin = Rejoin(mission=self.mission, sender=COORDINATOR, recipient=n, stage=k,
                             position=self.trajectory[-1][n], contingency=self.contingency[n])
             self.transport.publish("stage", encode(rejoin, self.key))
@@ -216,6 +218,8 @@ class StageClock:
         if self._timer is not None:
             self._timer.cancel()
         nxt = np.empty((self.n, self._dim))
+        # A Rejoin that no commit followed may have been lost: the next unsynced Hello asks again.
+        self._rejoin_sent &= set(rec.plans)
         for n in range(self.n):
             if n not in rec.plans:
                 rec.missing.append(n)
@@ -257,7 +261,8 @@ class StageClock:
             # each process once; the ones that started with the mission need none.
             if not self.started:
                 self._synced_pids.add((msg.sender, msg.pid))
-            elif not msg.synced or (msg.sender, msg.pid) not in self._synced_pids:
+            elif (msg.sender, msg.pid) not in self._synced_pids or (not msg.synced and msg.sender not in self._rejoin_sent):
+                # A new process, or one that lost its state (cut off) and has no Rejoin on its way.
                 self.pending_rejoin[msg.sender] = msg.pid
             self.hellos[msg.sender] = msg.pid
             if msg.sender in self.awaiting:
@@ -282,6 +287,7 @@ class StageClock:
             return
         assert self.transport is not None
         rec.plans[msg.sender] = msg.plan
+        self._rejoin_sent.discard(msg.sender)
         rec.contingency[msg.sender] = msg.contingency
         rec.detail[msg.sender] = msg.detail
         rec.links[msg.sender] = (msg.left_link, msg.right_link)

@@ -24,7 +24,7 @@ STAGES = 10
 
 def _leftovers(client: Any, mission: str) -> list[str]:
     label = f"{MISSION_LABEL}={mission}"
-    return ([c.name for c in client.containers.list(all=True, filters={"label": label})]
+    return ([c.attrs["Names"][0].lstrip("/") for c in client.containers.list(all=True, filters={"label": label}, sparse=True)]
             + [n.name for n in client.networks.list(filters={"label": label})])
 
 
@@ -149,9 +149,9 @@ def test_a_killed_coordinators_containers_exit_and_the_next_mission_removes_them
         p.wait()
     label = f"{MISSION_LABEL}=killedcoord"
     deadline = time.monotonic() + 30  # their stdin closed with the coordinator: each part exits by itself
-    while docker_image.containers.list(filters={"label": label}) and time.monotonic() < deadline:
+    while docker_image.containers.list(filters={"label": label}, sparse=True) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert docker_image.containers.list(filters={"label": label}) == []  # none still running
+    assert docker_image.containers.list(filters={"label": label}, sparse=True) == []  # none still running
     removed = sweep_leftovers(docker_image)  # what the next mission does first
     assert "coopsearch-killedcoord" in removed
     assert _leftovers(docker_image, "killedcoord") == []
