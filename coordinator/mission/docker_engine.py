@@ -16,6 +16,8 @@ from typing import Any
 from coordinator.errors import CoordinatorError
 from netsim.messages import WIRE_VERSION
 
+from .registry import pid_alive
+
 __all__ = [
     "DEFAULT_IMAGE",
     "IMAGE_UID",
@@ -140,13 +142,7 @@ def _owner_alive(owner: str) -> bool:
     host, _, pid = owner.rpartition(":")
     if host != socket.gethostname() or not pid.isdigit():
         return True  # another host's mission: not ours to judge
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    return pid_alive(int(pid))
 
 
 def sweep_leftovers(client: Any) -> list[str]:

@@ -17,7 +17,7 @@ from typing import Any
 from coordinator.errors import CoordinatorError
 from netsim.keys import validate_mission
 
-__all__ = ["runtime_dir", "register", "unregister", "lookup", "running"]
+__all__ = ["runtime_dir", "register", "unregister", "lookup", "running", "pid_alive"]
 
 
 def runtime_dir() -> Path:
@@ -55,7 +55,8 @@ def unregister(mission: str) -> None:
         pass
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine (another user's counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -73,7 +74,7 @@ def running() -> list[dict[str, Any]]:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             continue
-        if isinstance(data, dict) and isinstance(data.get("pid"), int) and _alive(data["pid"]):
+        if isinstance(data, dict) and isinstance(data.get("pid"), int) and pid_alive(data["pid"]):
             out.append(data)
         else:
             path.unlink(missing_ok=True)
