@@ -65,7 +65,9 @@ RECEIVES: dict[str, tuple[str, ...]] = {
     "agent": ("radio", "stage"),
     # Not telemetry: the netsim uses it, the coordinator trusts commits (decoding 7 to 32
     # positions a stage only to drop them cost it a third of its CPU).
-    "coordinator": ("commit", "hello"),
+    # The live fault commands too: the netsim applies their radio side, the coordinator kills
+    # and restarts the agents of a crash.
+    "coordinator": ("commit", "hello", "fault"),
 }
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "agent": ("telemetry", "commit", "hello"),

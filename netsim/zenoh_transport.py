@@ -260,7 +260,8 @@ class ZenohTransport:
                 "fault": s.declare_publisher(keys.netsim_fault(m), congestion_control=_BLOCK),
                 "clock": s.declare_publisher(keys.netsim_stage(m), congestion_control=_BLOCK),
             }
-            subs = {"commit": keys.control_commit_all(m), "hello": keys.control_hello_all(m)}
+            subs = {"commit": keys.control_commit_all(m), "hello": keys.control_hello_all(m),
+                    "fault": keys.netsim_fault(m)}
         assert set(subs) == set(RECEIVES[node.role])
         q = self._q
         self._subs = [s.declare_subscriber(key, self._inline_cb(ch) if self.inline else self._make_cb(ch, q))

@@ -9,12 +9,18 @@ Usage::
     coopsearch fault MISSION loss P [--link A B]
     coopsearch fault MISSION delay SECONDS [--jitter S] [--link A B]
     coopsearch fault MISSION duplicate P [--link A B]
+    coopsearch fault MISSION crash AGENT
     coopsearch fault MISSION clear [NAME]
 
 Options go after the positional arguments. Every injected fault has a name (``--name``, or a
 default: ``link-A-B`` for the pair whatever the direction, ``partition``, ``loss`` /
-``loss-A-B``, ``delay`` / ``delay-A-B``, ``duplicate`` / ``duplicate-A-B``) that ``clear``
-and ``link-up`` end it by.
+``loss-A-B``, ``delay`` / ``delay-A-B``, ``duplicate`` / ``duplicate-A-B``, ``crash-AGENT``) that
+``clear`` and ``link-up`` end it by.
+
+A crash is the radio's and the coordinator's: the netsim drops the agent's traffic for the
+window, and the mission's coordinator, which hears the same signed command, kills the agent's
+process (or container) at the window's first stage boundary and starts a new one at the first
+boundary after it (after ``clear``, at the next one), in every runtime that has processes.
 
 When a fault starts. By default at the *next stage boundary*: the window starts at the
 stage after the latest one the netsim has routed traffic for, so a link-down injected
@@ -55,6 +61,7 @@ ACTIONS: dict[str, str] = {
     "loss": "P",
     "delay": "SECONDS",
     "duplicate": "P",
+    "crash": "AGENT",
     "clear": "[NAME]",
 }
 
@@ -174,6 +181,11 @@ def build_command(args: argparse.Namespace) -> FaultRequest:
             jitter = f" + U(0, {spec['jitter_s']:g}) s"
         where = f" on link {link['a']}-{link['b']}" if link else ""
         return FaultRequest("add", spec, [], f"delay {d:g} s{jitter}{where}")
+    if action == "crash":
+        _arity(action, values, 1)
+        agent = _index(values[0], "AGENT")
+        spec = {"kind": "crash", "agent": agent, "name": args.name or f"crash-{agent}"}
+        return FaultRequest("add", spec, [], f"crash of agent {agent}")
     # clear
     _arity(action, values, (0, 1))
     if args.name is not None and values:
@@ -346,6 +358,7 @@ _EPILOG = """examples:
   coopsearch fault m1a2b3c4 partition 0,1,2 3,4,5,6
   coopsearch fault m1a2b3c4 loss 0.3 --link 1 2 --now
   coopsearch fault m1a2b3c4 link-up 2 3
+  coopsearch fault m1a2b3c4 crash 2 --for-stages 3
   coopsearch fault m1a2b3c4 clear
 
 Faults start at the next stage boundary unless --now or --from-stage; options go after
@@ -386,6 +399,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 COMMANDS = [
-    Command("fault", "inject or clear a radio fault in a running mission (link-down, partition, loss, ...)",
+    Command("fault", "inject or clear a fault in a running mission (link-down, partition, loss, crash, ...)",
             _configure_fault, _run),
 ]

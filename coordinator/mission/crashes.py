@@ -11,7 +11,6 @@ back (a window with no end means never).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from netsim.faults import FaultSchedule, Window
@@ -28,19 +27,27 @@ class DownPlan:
 
     Parameters
     ----------
-    windows : sequence of (part, Window)
-        Each fault's part (agent index, or :data:`NETSIM_PART`) and window.
+    windows : list of (part, Window, name)
+        Each fault's part (agent index, or :data:`NETSIM_PART`), window and name.
     """
 
-    windows: Sequence[tuple[int, Window]]
+    windows: list[tuple[int, Window, str]]
     down: set[int] = field(default_factory=set)
 
     def __bool__(self) -> bool:
         return bool(self.windows)
 
+    def add(self, part: int, window: Window, name: str) -> None:
+        """A fault injected while the mission runs (``coopsearch fault MISSION crash AGENT``)."""
+        self.windows.append((part, window, name))
+
+    def clear(self, name: str) -> None:
+        """End the faults named ``name`` (every one for ``""``): their parts come back next stage."""
+        self.windows = [w for w in self.windows if name and w[2] != name]
+
     def actions(self, stage: int, mission_time: float) -> tuple[list[int], list[int]]:
         """Parts to take down and to bring back before ``stage`` starts at ``mission_time``."""
-        want_down = {part for part, window in self.windows if window.active(stage, mission_time)}
+        want_down = {part for part, window, _ in self.windows if window.active(stage, mission_time)}
         take_down = sorted(want_down - self.down)
         bring_back = sorted(self.down - want_down)
         self.down = (self.down | set(take_down)) - set(bring_back)
@@ -49,11 +56,11 @@ class DownPlan:
 
 def crash_plan(schedule: FaultSchedule | None) -> DownPlan:
     """The agents the schedule's crash faults kill, and when they restart."""
-    return DownPlan([(c.agent, c.window) for c in schedule.crashes()] if schedule is not None else [])
+    return DownPlan([(c.agent, c.window, c.name) for c in schedule.crashes()] if schedule is not None else [])
 
 
 def disconnect_plan(schedule: FaultSchedule | None) -> DownPlan:
     """The parts the schedule's disconnect faults take off the network, and when they return."""
     if schedule is None:
         return DownPlan([])
-    return DownPlan([(NETSIM_PART if d.netsim else int(d.agent or 0), d.window) for d in schedule.disconnects()])
+    return DownPlan([(NETSIM_PART if d.netsim else int(d.agent or 0), d.window, d.name) for d in schedule.disconnects()])

@@ -8,6 +8,7 @@ boundaries a schedule's crash faults name — and collect what the netsim and th
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -15,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from coordinator.errors import CoordinatorError
+from netsim.errors import FaultError
+from netsim.faults import Crash, fault_from_dict
 from scenario import ScenarioError
 
 from .crashes import crash_plan, disconnect_plan
@@ -110,10 +113,23 @@ def fly(
             events += [e for e in (team.reconnect(p) for p in restore) if e is not None]
             return events
 
+        def on_fault(action: str, argument: str) -> None:
+            # The same command the netsim validated and applies; one it refused changes nothing
+            # here either (it will not show in its log as applied).
+            if action == "clear":
+                crashes.clear(argument)
+                return
+            try:
+                fault = fault_from_dict(json.loads(argument), "fault", setup.world.n_vehicles)
+            except (ValueError, FaultError):
+                return
+            if isinstance(fault, Crash):
+                crashes.add(fault.agent, fault.window, fault.name)
+
         clock = StageClock(
             mission=team.mission, stages=setup.stages, world=setup.world, budget_s=budget_s,
             grace_s=team.grace_s(budget_s), period_s=period_s, key=team.key, on_stage=on_stage,
-            algorithm=algorithm, before_stage=before_stage,
+            algorithm=algorithm, before_stage=before_stage, on_fault=on_fault,
         )
         clock.bind(team.connect(clock.handle))
         startup = team.await_ready(clock, ready_timeout_s)

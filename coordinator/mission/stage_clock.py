@@ -22,7 +22,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from netsim.errors import MessageError
-from netsim.messages import COORDINATOR, Commit, Hello, Rejoin, Shutdown, StagePositions, StageStart, decode, encode
+from netsim.messages import (
+    COORDINATOR,
+    Commit,
+    FaultCommand,
+    Hello,
+    Rejoin,
+    Shutdown,
+    StagePositions,
+    StageStart,
+    decode,
+    encode,
+)
 from netsim.transport import Timer, Transport
 from scenario.world import TeamWorld
 
@@ -92,6 +103,9 @@ class StageClock:
     before_stage : callable, optional
         ``before_stage(k)`` runs just before stage ``k`` starts (crash and restart faults)
         and returns descriptions of what it did, for the report.
+    on_fault : callable, optional
+        ``on_fault(action, argument)`` for each live fault command published to the netsim
+        (signed with the mission key): the crashes among them are the coordinator's.
 
     A Hello from an agent once the mission has started (a restarted process) is
     answered, just before the next stage, by a :class:`Rejoin` with its UAV's position
@@ -111,6 +125,7 @@ class StageClock:
         on_stage: Callable[[StageRecord], None] | None = None,
         algorithm: str = "optimal",
         before_stage: Callable[[int], list[str]] | None = None,
+        on_fault: Callable[[str, str], None] | None = None,
     ) -> None:
         self.mission = mission
         self.algorithm = algorithm
@@ -135,6 +150,7 @@ class StageClock:
         self._timer: Timer | None = None
         self._dim = dim
         self.before_stage = before_stage
+        self.on_fault = on_fault
         self.started = False
         self.pending_rejoin: dict[int, int] = {}  # agent -> pid of the process to rejoin
         self._synced_pids: set[tuple[int, int]] = set()
@@ -252,6 +268,11 @@ class StageClock:
             msg = decode(payload, self.key)
         except MessageError as exc:
             self.rejected[exc.reason or "malformed"] += 1
+            return
+        if channel == "fault" and isinstance(msg, FaultCommand) and msg.mission == self.mission:
+            # A live command to the netsim (``coopsearch fault``): crashes are ours to carry out.
+            if self.on_fault is not None:
+                self.on_fault(msg.action, msg.argument)
             return
         if msg.mission != self.mission or not 0 <= msg.sender < self.n:
             self.rejected["sender"] += 1

@@ -155,3 +155,45 @@ def test_a_killed_coordinators_containers_exit_and_the_next_mission_removes_them
     removed = sweep_leftovers(docker_image)  # what the next mission does first
     assert "coopsearch-killedcoord" in removed
     assert _leftovers(docker_image, "killedcoord") == []
+
+
+def test_a_live_crash_kills_the_container_and_a_new_one_rejoins(docker_image: Any, tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from coordinator.cli import main
+    from coordinator.mission import registry
+
+    runtime = tmp_path / "runtime"
+    runtime.mkdir(mode=0o700)
+    monkeypatch.setenv("COOPSEARCH_RUNTIME_DIR", str(runtime))
+    p = subprocess.Popen([sys.executable, "-m", "coordinator.cli", "mission", str(SCENARIO), "--runtime", "docker",
+                          "--image", TEST_IMAGE, "--stages", "14", "--period", "0.4", "--deadline", "0.5", "--json",
+                          "--mission", "livecrash"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=ROOT, env={**os.environ, "COOPSEARCH_RUNTIME_DIR": str(runtime)})
+    try:
+        deadline = time.monotonic() + 60
+        while not any(d["mission"] == "livecrash" for d in registry.running()):
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()[1][-2000:]
+            time.sleep(0.1)
+        assert main(["fault", "livecrash", "crash", "2", "--for-stages", "3"]) == 0
+        out = capsys.readouterr().out
+        first = int(out.split("from stage ")[1].split()[0])
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 0, stderr[-2000:]
+    report = json.loads(stdout)
+    events = [(e["stage"], e["event"]) for e in report["faults"]["coordinator"]]
+    assert any(k == first and e.startswith("agent 2 crashed (container") for k, e in events), events
+    assert any(k == first + 3 and e.startswith("agent 2 restarted (container") for k, e in events), events
+    assert (first + 3, "agent 2 rejoined") in events
+    assert report["violations"] == []
+    assert _leftovers(docker_image, "livecrash") == []

@@ -70,6 +70,8 @@ def private_registry(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (["m", "loss", "0.1", "--for-stages", "2", "--until-stage", "5"], "not allowed with"),
     (["m", "loss", "0.1", "--timeout", "0"], "--timeout"),
     (["--list", "m"], "--list takes no MISSION"),
+    (["m", "crash"], "crash: expected AGENT"),
+    (["m", "crash", "x"], "AGENT: expected an agent index"),
 ])
 def test_bad_arguments_exit_2_with_one_line(capsys: pytest.CaptureFixture[str], private_registry: Path,
                                             argv: list[str], fragment: str) -> None:
@@ -249,3 +251,32 @@ def test_a_second_coordinator_node_does_not_disturb_the_agents(tmp_path: Path, p
         run.cleanup()
     assert report["missing_commits"] == {}, report["missing_commits"]
     assert report["faults"]["coordinator"] == [], report["faults"]["coordinator"]
+
+
+def test_a_live_crash_kills_the_agent_and_restarts_it_after_its_window(tmp_path: Path, private_registry: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    n, stages = 4, 14
+    scenario = lattice_files(tmp_path, n, stages=stages, seed=5)
+    run = MissionRun(scenario, stages=stages, deadline_s=0.5, period_s=0.4, tag="crash", runtime_dir=private_registry)
+    try:
+        run.start()
+        _wait_registered(run.mission, run)
+        code, out, err = _run(capsys, run.mission, "crash", "2", "--for-stages", "3")
+        assert code == 0 and err == "", err
+        assert "crash of agent 2 (name 'crash-2')" in out
+        s1 = _from_stage(out)
+        assert s1 + 3 < stages, f"the mission was at stage {s1 - 1} when the crash was injected"
+        report = run.wait(timeout_s=120)
+        stray = run.stray()
+    finally:
+        run.cleanup()
+    assert not stray, stray
+    events = [(e["stage"], e["event"]) for e in report["faults"]["coordinator"]]
+    assert any(k == s1 and e.startswith("agent 2 crashed") for k, e in events), events
+    assert any(k == s1 + 3 and e.startswith("agent 2 restarted") for k, e in events), events
+    assert (s1 + 3, "agent 2 rejoined") in events
+    assert len(report["processes"]["restarted"]) == 1
+    applied = {(e["name"], e["event"]): e["stage"] for e in report["faults"]["applied"]}
+    assert applied[("crash-2", "start")] == s1 and applied[("crash-2", "end")] == s1 + 3
+    assert set(range(s1, s1 + 3)) <= set(report["contingency_stages"]["2"])
+    assert report["violations"] == []
