@@ -1,12 +1,13 @@
 """The container runtime against the process runtime, on the same scenario in the same run.
 
 For N = 8 and N = 32 lattice UAVs (a seeded random field, the best-leader protocol — its
-planning is light at N = 32 — over a few stages):
+planning is light at N = 32 — over 20 stages):
 
 * start-up: from the mission's start until every agent has said Hello (containers: the
   network, the netsim's container and one container per agent created and running);
 * memory: each container's cgroup memory use (``docker stats``), sampled once all are up;
-* the median stage latency, in containers and as spawned OS processes.
+* the median stage latency, in containers and as spawned OS processes, flown in interleaved
+  pairs (the median over the pairs' flights of each runtime).
 
 Goals, as ratios and bounds of this one run: N = 8 up in <= 10 s, N = 32 in <= 30 s, the
 stage latency in containers <= 1.5x the process runtime's. Needs a Docker engine and the
@@ -26,7 +27,10 @@ from . import table
 TITLE = "containers: start-up, memory per container and stage latency against the process runtime"
 
 TEAMS, TEAMS_QUICK = (8, 32), (8,)
-STAGES, STAGES_QUICK = 10, 4
+STAGES, STAGES_QUICK = 20, 4
+#: Flights per runtime, interleaved (containers, processes, containers, ...): the machine's noise
+#: moves one flight's median by 10-15 %.
+PAIRS, PAIRS_QUICK = 2, 1
 GOAL_UP_S = {8: 10.0, 32: 30.0}
 GOAL_LATENCY_RATIO = 1.5
 
@@ -74,6 +78,13 @@ def _fly(scenario: Path, team: Any, on_stage: Any = None) -> dict[str, Any]:
             "matches_centralised": report["matches_centralised"]}
 
 
+def _combined(flights: list[dict[str, Any]]) -> dict[str, Any]:
+    """Several flights of one runtime: median start-up and stage latency, all matching or not."""
+    return {"startup_s": statistics.median(f["startup_s"] for f in flights),
+            "median_stage_s": statistics.median(f["median_stage_s"] for f in flights),
+            "matches_centralised": all(f["matches_centralised"] for f in flights), "flights": flights}
+
+
 def run(quick: bool) -> dict[str, Any]:
     from coordinator.mission import DockerTeam, SpawnedTeam
     from coordinator.mission.docker_engine import DEFAULT_IMAGE, EngineError, check_image, engine_client
@@ -88,8 +99,11 @@ def run(quick: bool) -> dict[str, Any]:
         for n in TEAMS_QUICK if quick else TEAMS:
             scenario = _scenario(n, STAGES_QUICK if quick else STAGES, Path(tmp))
             sampler = _MemorySampler(client)
-            docker = _fly(scenario, DockerTeam(image=DEFAULT_IMAGE), sampler.on_stage)
-            processes = _fly(scenario, SpawnedTeam(ready_timeout_s=120.0))
+            flights: dict[str, list[dict[str, Any]]] = {"docker": [], "process": []}
+            for _ in range(PAIRS_QUICK if quick else PAIRS):
+                flights["docker"].append(_fly(scenario, DockerTeam(image=DEFAULT_IMAGE), sampler.on_stage))
+                flights["process"].append(_fly(scenario, SpawnedTeam(ready_timeout_s=120.0)))
+            docker, processes = (_combined(flights[k]) for k in ("docker", "process"))
             rows.append({
                 "n": n, "docker": docker, "process": processes,
                 "memory_mib": {"median": statistics.median(sampler.mib) if sampler.mib else None,

@@ -30,4 +30,5 @@ WORKDIR /home/coopsearch
 # dumb-init is PID 1: signals reach Python, and zombies are reaped.
 ENTRYPOINT ["dumb-init", "--", "coopsearch"]
 CMD ["--help"]
-HEALTHCHECK --interval=5s --timeout=3s --start-period=20s --retries=3 CMD ["python", "-m", "netsim.health"]
+# Every 30 s (a Python start each time); a deployment that waits on it sets its own interval.
+HEALTHCHECK --interval=30s --timeout=3s --start-period=20s --retries=3 CMD ["python", "-m", "netsim.health"]

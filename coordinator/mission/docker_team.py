@@ -58,6 +58,10 @@ ROUTER_PORT = 7447
 
 
 _MISSION_DIR = "/mission"
+#: The team knows when each part is up (the netsim's READY, each agent's Hello) and down (its
+#: Zenoh liveliness): the image's health check, a Python process every few seconds in every
+#: container, would only take CPU from the mission (a fifth of both cores at N = 32).
+_NO_HEALTHCHECK = {"test": ["NONE"]}
 #: Zenoh settings of a container mission's agents and router. An agent whose container is off
 #: the network goes silent: the router gives its session up after the 3 s lease the agent
 #: declares (instead of 10), and an agent cut off retries the router every 0.2-1 s. The router
@@ -186,7 +190,7 @@ class DockerTeam(ZenohTeam):
         container = self._client.containers.create(
             self.image, command, name=name, labels=self._labels, network=self._network.name, user=self._user,
             volumes=self._volumes(), environment={"COOPSEARCH_KEY_FILE": f"{_MISSION_DIR}/key"},
-            stdin_open=True, detach=False, init=False, **kwargs)
+            stdin_open=True, detach=False, init=False, healthcheck=_NO_HEALTHCHECK, **kwargs)
         sock = self._client.api.attach_socket(container.id, params={"stdin": 1, "stream": 1})
         self._stdins.append(sock)
         container.start()
