@@ -148,10 +148,16 @@ class NetsimCore:
         beyond the latest start it has seen is such a message too: agents run stage k on its
         start and probe k + 1 on committing it, possibly before the netsim has seen k start.
         Anything further ahead is no agent's and is routed at once.
+
+        Before the first stage start, only a message between ends of which one has no position
+        at all waits (agents that started before this netsim: their first telemetry went to
+        nobody, and stage 0's start brings their positions).
         """
-        if self.stage_clock < 0 or not self.stage_clock < stage <= self.stage_clock + 2:
+        if not self.stage_clock < stage <= self.stage_clock + 2:
             return False
         a, b = self.link.latest_stage(src), self.link.latest_stage(dst)
+        if self.stage_clock < 0:
+            return a is None or b is None
         return a is None or b is None or a < stage or b < stage
 
     def _dimensions(self) -> set[int]:

@@ -351,8 +351,9 @@ def test_the_stack_variant_flies_the_mission_on_a_swarm(capsys: pytest.CaptureFi
     assert gone, _left_behind(swarm, mission)
     # A swarm starts the services in no order: the coordinator is often up before the agents,
     # which retry until the router answers. Started so, stage 0 was seen to go to the autopilot's
-    # contingency (its beacons dropped for range), so the flight is checked for being whole and
-    # safe here, not for matching the centralised plans as the ordered Compose start-up does.
+    # contingency (every agent holding its neighbours' stage-0 messages for stale), so the flight
+    # is checked for being whole and safe here, not for matching the centralised plans as the
+    # ordered Compose start-up does.
     report = json.loads((out / "report.json").read_text())
     assert report["stages"] == stages and len(report["trajectory"]) == stages + 1
     assert report["violations"] == [] and report["processes"]["endpoint"] == "tcp/netsim:7447"

@@ -56,3 +56,13 @@ def test_the_second_mission_does_not_route_with_the_first_ones_positions() -> No
     assert core.stats()["totals"]["dropped_range"] == 0
     core.on_radio(0, _ack(0, 1, 0, 0), 50.1)
     assert core.stats()["totals"]["dropped_range"] == 0
+
+
+def test_a_first_stage_message_that_overtakes_its_start_waits_for_the_positions() -> None:
+    # Agents that came up before the netsim: none of their positions reached it.
+    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", None, seed=7), KEY)
+    assert core.on_radio(0, _ack(0, 1, 0, 0), 0.1) == []  # held, not dropped for range
+    assert core.stats()["totals"]["dropped_range"] == 0
+    core.on_stage(_stage(0, [0.0, 2.0, 4.0]), 0.2)
+    assert [dst for _, dst, _ in core.take_released()] == [1]
+    assert core.stats()["totals"]["dropped_range"] == 0
