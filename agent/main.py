@@ -15,6 +15,7 @@ started by hand need no algorithm flag. The mission key (HMAC) comes from
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import threading
 import time
@@ -31,6 +32,7 @@ from scenario import ScenarioError, load_scenario
 from scenario.world import team_world
 
 from .protocol import AgentProtocol
+from .recording import agent_recorder
 from .runner import AgentRunner
 from .worlds import own_world
 
@@ -58,6 +60,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help="load the lattice's feasible path pairs from here (written by the coordinator)")
     p.add_argument("--rejoin", action="store_true",
                    help="a restart mid-mission: wait for the coordinator's Rejoin before planning")
+    p.add_argument("--record-dir", metavar="DIR",
+                   help="record what this agent knows into DIR/agent-N-PID.rrd (the coordinator merges it)")
+    p.add_argument("--recording-id", metavar="ID", help="with --record-dir: the coordinator's recording id")
     p.add_argument("--coordinator-grace", type=float, default=COORDINATOR_GRACE_S, metavar="SECONDS",
                    help="how long the coordinator may be out of sight, the router in reach, before this agent gives up "
                         "(default: %(default)s; cut off from the router too: ten times that)")
@@ -81,7 +86,15 @@ def run(args: argparse.Namespace) -> int:
         index=args.index, n_agents=n, algorithm="optimal", world=world,
         position=position, mission=args.mission, synced=not args.rejoin,
     )
-    runner = AgentRunner(proto, key=key)
+    if (args.record_dir is None) != (args.recording_id is None):
+        print("coopsearch agent: error: --record-dir and --recording-id go together", file=sys.stderr)
+        return 2
+    try:
+        recorder = agent_recorder(team, args.record_dir, args.recording_id, args.index, os.getpid())
+    except (OSError, RuntimeError) as exc:
+        print(f"coopsearch agent: error: cannot record to {args.record_dir}: {exc}", file=sys.stderr)
+        return 2
+    runner = AgentRunner(proto, key=key, recorder=recorder)
     seen_coordinator = threading.Event()
 
     gone: dict[str, float] = {}  # "coordinator" / "netsim": since when its liveliness is away
@@ -124,16 +137,20 @@ def run(args: argparse.Namespace) -> int:
     except NetsimError as exc:
         print(f"coopsearch agent {args.index}: error: {exc}", file=sys.stderr)
         return 1
-    with transport:
-        runner.bind(transport)
-        if args.watch_stdin:
-            def stop() -> None:
-                runner.done = True
-                transport.stop()
+    try:
+        with transport:
+            runner.bind(transport)
+            if args.watch_stdin:
+                def stop() -> None:
+                    runner.done = True
+                    transport.stop()
 
-            watch_stdin(stop)
-        runner.hello()
-        transport.run(until=finished)
+                watch_stdin(stop)
+            runner.hello()
+            transport.run(until=finished)
+    finally:
+        if recorder is not None:
+            recorder.close()
     return 0
 
 

@@ -32,6 +32,7 @@ from netsim.messages import COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin
 from netsim.transport import Timer, Transport
 
 from .protocol import AgentProtocol, Committed
+from .recording import AgentRecorder
 from .reliability import RELIABLE
 from .rounds import Send
 
@@ -65,6 +66,8 @@ class AgentRunner:
     pid : int, optional
         The incarnation id announced in Hello (default: this process's pid; an in-memory
         team gives each simulated process its own).
+    recorder : AgentRecorder, optional
+        Records what this agent knows (``--record-agents``); the protocol never sees it.
 
     Attributes
     ----------
@@ -80,8 +83,10 @@ class AgentRunner:
         key: bytes | None = None,
         on_commit: Callable[[Committed], None] | None = None,
         pid: int | None = None,
+        recorder: AgentRecorder | None = None,
     ) -> None:
         self.protocol = protocol
+        self.recorder = recorder
         # Identifies this incarnation of the agent in Hello (the OS pid of its process).
         self.pid = os.getpid() if pid is None else int(pid)
         self.key = key
@@ -137,6 +142,8 @@ class AgentRunner:
             elif isinstance(msg, StageStart) and msg.sender == COORDINATOR:
                 self.protocol.algorithm = msg.algorithm
                 was_synced = self.protocol.synced
+                if self.recorder is not None:
+                    self.recorder.stage_began(self.protocol)
                 self._emit(self._guarded(self.protocol.begin_stage, msg.stage, now, msg.deadline_s, msg.final),
                            now)
                 if was_synced and not self.protocol.synced:
@@ -157,6 +164,8 @@ class AgentRunner:
             if msg.KIND not in RADIO_KINDS:
                 self.rejected["radio_kind"] += 1
                 return
+            if self.recorder is not None:
+                self.recorder.message_in(self.protocol.stage)
             self._emit(self._guarded(self.protocol.receive, msg, now), now)
             return
         self.rejected["channel"] += 1
@@ -202,6 +211,8 @@ class AgentRunner:
         )
         if self.on_commit is not None:
             self.on_commit(o)
+        if self.recorder is not None:
+            self.recorder.committed(self.protocol, o)
 
     def _arm(self) -> None:
         """Keep one timer, at the protocol's next wake time: a timer per request would wake
@@ -244,6 +255,9 @@ class AgentRunner:
                     self.transport.send_radio(o.recipient, encode(o.message, self.key))
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
+                else:
+                    if self.recorder is not None:
+                        self.recorder.message_out(self.protocol.stage)
             elif isinstance(o, Committed):
                 # The netsim reads our next position from it too: our next-stage beacons and
                 # our neighbours' wait there for it (the next stage's start would tell it, later).

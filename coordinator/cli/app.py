@@ -26,10 +26,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NoReturn
 
-from coordinator.central.lattice import SimulationResult, simulate
+from coordinator.central.lattice import PlannedStage, SimulationResult, simulate
 from coordinator.cli import output
 from coordinator.cli.progress import Progress
 from coordinator.errors import CoordinatorError
+from coordinator.recording.target import RecordTarget, add_record_arguments, record_target
 from planners import ALGORITHMS, InfeasibleError
 from scenario import Scenario, load_builtin_scenario, load_scenario
 from scenario.errors import ScenarioError
@@ -159,6 +160,7 @@ def _configure_simulate(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--export-problem", metavar="FILE", help="plane scenarios: also write the candidates problem solved"
     )
+    add_record_arguments(p, agents=False)
     add_json_argument(p)
 
 
@@ -176,11 +178,30 @@ def _run_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, label: str = "") -> SimulationResult:
+def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, label: str = "",
+                      record: RecordTarget | None = None) -> SimulationResult:
     stages = scenario.mission.stages  # type: ignore[union-attr]
+    recording = None
+    if record is not None:
+        from coordinator.recording.session import SimulationRecording
+
+        recording = SimulationRecording(record)
+        recording.lattice(scenario, algorithm)
     # The bar goes to stderr and only on a terminal; --json output is never decorated.
-    with Progress(stages, label or f"simulate {algorithm}", enabled=None if not json_out else False) as bar:
-        return simulate(scenario, algorithm, on_stage=lambda rec: bar.advance())
+    try:
+        with Progress(stages, label or f"simulate {algorithm}", enabled=None if not json_out else False) as bar:
+            def advance(stage: PlannedStage) -> None:
+                if recording is not None:
+                    recording.stage(stage)
+                bar.advance()
+
+            result = simulate(scenario, algorithm, on_stage=advance)
+        if recording is not None:
+            recording.lattice_done(result)
+        return result
+    finally:
+        if recording is not None:
+            recording.close()
 
 
 def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
@@ -190,7 +211,13 @@ def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
 
     if args.stages is not None:
         raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
-    result = simulate_plane(load_plane_world(scenario), args.algorithm)
+    target = record_target(args, "coopsearch-simulate.rrd")
+    world = load_plane_world(scenario)
+    result = simulate_plane(world, args.algorithm)
+    if target is not None:
+        from coordinator.recording.session import SimulationRecording
+
+        SimulationRecording(target).plane(world, result)
     if args.export_problem:
         write_problem(args.export_problem, result.world, result.candidates)
     print(output.dumps(result.to_json()) if args.json else format_plane(result))
@@ -203,7 +230,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         return _simulate_plane(scenario, args)
     if args.export_problem:
         raise ScenarioError("only plane scenarios export a problem", source="command line", key="--export-problem")
-    result = _simulate_lattice(scenario, args.algorithm, json_out=args.json)
+    result = _simulate_lattice(scenario, args.algorithm, json_out=args.json,
+                               record=record_target(args, "coopsearch-simulate.rrd"))
     print(output.dumps(result.to_json()) if args.json else output.format_simulation(result, scenario))
     return 0
 

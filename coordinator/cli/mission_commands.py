@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from coordinator.cli.app import Command, add_json_argument, positive_int
 from coordinator.errors import CoordinatorError
 from coordinator.mission.docker_engine import DEFAULT_IMAGE
+from coordinator.recording.target import add_record_arguments, record_target
 from netsim.messages import PROTOCOL_ALGORITHMS
 from scenario import ScenarioError, load_scenario
 
@@ -43,6 +44,7 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key-file", metavar="PATH", help="with --no-spawn: the mission HMAC key file (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--report", metavar="FILE.json", help="also write the JSON report (as --json prints it) to FILE")
+    add_record_arguments(p, agents=True)
     add_json_argument(p)
 
 
@@ -96,13 +98,19 @@ def _run_mission(args: argparse.Namespace) -> int:
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
     team = mission_team(args)
+    target = record_target(args, "coopsearch-mission.rrd")
+    recorder = None
+    if target is not None:
+        from coordinator.recording.session import MissionRecording
+
+        recorder = MissionRecording(target, args.algorithm)
     stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
     try:
         result = run_mission(
             scenario, args.algorithm, team=team, stages=args.stages, mission=args.mission,
             period_s=args.period, budget_s=args.deadline, faults=args.faults, seed=args.seed,
-            on_stage=(lambda rec: bar.advance()) if bar is not None else None,
+            on_stage=(lambda rec: bar.advance()) if bar is not None else None, recorder=recorder,
         )
     finally:
         if bar is not None:

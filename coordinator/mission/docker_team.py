@@ -58,6 +58,7 @@ ROUTER_PORT = 7447
 
 
 _MISSION_DIR = "/mission"
+_RECORDS_DIR = "/records"  # writable: the agents' own recordings (--record-agents)
 #: The team knows when each part is up (the netsim's READY, each agent's Hello) and down (its
 #: Zenoh liveliness): the image's health check, a Python process every few seconds in every
 #: container, would only take CPU from the mission (a fifth of both cores at N = 32).
@@ -127,6 +128,8 @@ class DockerTeam(ZenohTeam):
         self._labels = {MISSION_LABEL: self.mission, OWNER_LABEL: owner_label()}
         self._user, uid = container_user()
         self._workdir = self._mission_files(setup, uid)
+        if setup.agent_records is not None and os.geteuid() == 0:
+            os.chown(setup.agent_records.directory, uid, -1)  # the agents' user writes its own files there
         from docker.errors import APIError
 
         try:
@@ -177,8 +180,12 @@ class DockerTeam(ZenohTeam):
         return work
 
     def _volumes(self) -> dict[str, dict[str, str]]:
-        assert self._workdir is not None
-        return {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"}}
+        assert self._workdir is not None and self._setup is not None
+        volumes = {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"}}
+        records = self._setup.agent_records
+        if records is not None:
+            volumes[str(Path(records.directory).resolve())] = {"bind": _RECORDS_DIR, "mode": "rw"}
+        return volumes
 
     def _scenario_arg(self) -> str:
         assert self._setup is not None and self._setup.scenario_path is not None
@@ -227,6 +234,8 @@ class DockerTeam(ZenohTeam):
         args = ["agent", "--id", str(i), "--connect", f"tcp/{self._netsim.name}:{ROUTER_PORT}", "--mission", self.mission,
                 "--stages", str(self._setup.stages), "--pair-cache", f"{_MISSION_DIR}/pairs", "--watch-stdin",
                 "--zenoh-config", f"{_MISSION_DIR}/zenoh-agent.json5", self._scenario_arg()]
+        if self._setup.agent_records is not None:
+            args[-1:-1] = ["--record-dir", _RECORDS_DIR, "--recording-id", self._setup.agent_records.recording_id]
         name = f"coopsearch-{self.mission}-agent-{i}"
         if rejoin:
             self._restarts += 1

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from agent.protocol import AgentProtocol
+from agent.recording import agent_recorder
 from agent.runner import AgentRunner
 from agent.worlds import own_world
 from netsim.faults import FaultSchedule
@@ -93,7 +94,11 @@ class MemoryTeam:
         team = self._setup.world
         proto = AgentProtocol(index=index, n_agents=team.n_vehicles, algorithm=self.algorithm, world=world,
                               position=np.array(team.starts[index]), mission=self.mission, synced=synced)
-        runner = AgentRunner(proto, key=self.key, pid=next(self._incarnations))  # as if a new process
+        pid = next(self._incarnations)  # as if a new process
+        records = self._setup.agent_records
+        recorder = None if records is None else agent_recorder(team, records.directory, records.recording_id, index,
+                                                               pid)
+        runner = AgentRunner(proto, key=self.key, pid=pid, recorder=recorder)
         runner.bind(self.attach_agent(index, runner))
         return runner
 
@@ -161,7 +166,11 @@ class MemoryTeam:
         return {"netsim": None, "agents": []}
 
     def close(self) -> None:
-        """Nothing outlives the process."""
+        """Nothing outlives the process; the agents' recordings are closed."""
+        for r in [*self.runners, *self._retired]:
+            if r.recorder is not None:
+                r.recorder.close()
+                r.recorder = None
 
 
 def run_lattice_memory_mission(

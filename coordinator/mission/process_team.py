@@ -241,8 +241,12 @@ class SpawnedTeam(ZenohTeam):
 
     def _agent_args(self, i: int) -> list[str]:
         assert self._setup is not None and self._pair_dir is not None
-        return ["--id", str(i), "--connect", self.endpoint, "--mission", self.mission, "--stages",
-                str(self._setup.stages), "--pair-cache", self._pair_dir, str(self._setup.scenario_path)]
+        args = ["--id", str(i), "--connect", self.endpoint, "--mission", self.mission, "--stages",
+                str(self._setup.stages), "--pair-cache", self._pair_dir]
+        if self._setup.agent_records is not None:
+            args += ["--record-dir", self._setup.agent_records.directory,
+                     "--recording-id", self._setup.agent_records.recording_id]
+        return [*args, str(self._setup.scenario_path)]
 
     def _why_silent(self) -> str:
         assert self._procs is not None

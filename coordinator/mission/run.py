@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from netsim.errors import FaultError, NetsimError
 from netsim.faults import FaultSchedule
@@ -26,9 +27,28 @@ from .plane_report import PlaneMissionReport, choice_of
 from .process_team import SpawnedTeam
 from .report import MissionReport
 from .stage_clock import StageRecord
-from .team import Team, TeamSetup
+from .team import AgentRecords, Team, TeamSetup
 
-__all__ = ["PROTOCOL_ALGORITHMS", "run_mission", "mission_setup"]
+__all__ = ["PROTOCOL_ALGORITHMS", "MissionRecorder", "run_mission", "mission_setup"]
+
+
+class MissionRecorder(Protocol):
+    """Records a mission as it flies (:class:`coordinator.recording.session.MissionRecording`)."""
+
+    def agent_records(self) -> AgentRecords | None:
+        """Where the agents record their own views, if they do."""
+
+    def start(self, setup: TeamSetup) -> None:
+        """Before the team starts: the world."""
+
+    def stage(self, rec: StageRecord) -> None:
+        """Each finished stage, as it finishes."""
+
+    def finish(self, report: Any, setup: TeamSetup) -> None:
+        """The report: what only the end of the mission knows; then the recording is complete."""
+
+    def close(self) -> None:
+        """Always, last (idempotent)."""
 
 
 def _check_algorithm(algorithm: str) -> None:
@@ -81,6 +101,7 @@ def run_mission(
     ready_timeout_s: float = 60.0,
     faults: str | Path | None = None,
     seed: int = 0,
+    recorder: MissionRecorder | None = None,
 ) -> MissionReport | PlaneMissionReport:
     """Fly ``scenario`` decentralised on ``team`` and centrally; compare.
 
@@ -109,6 +130,9 @@ def run_mission(
         coordinator kills and restarts agents for crash faults.
     seed : int
         Seed of the link model's random draws (loss, jitter).
+    recorder : MissionRecorder, optional
+        Records the mission (``--record``); the agents record their own views too when it
+        says where.
 
     Raises
     ------
@@ -119,6 +143,27 @@ def run_mission(
     """
     _check_algorithm(algorithm)
     setup = mission_setup(scenario, stages=stages, mission=mission, faults=faults, seed=seed)
+    if recorder is None:
+        return _fly(scenario, setup, algorithm, team, period_s, budget_s, on_stage, ready_timeout_s)
+    try:
+        setup = replace(setup, agent_records=recorder.agent_records())
+        recorder.start(setup)
+
+        def record(rec: StageRecord) -> None:
+            recorder.stage(rec)
+            if on_stage is not None:
+                on_stage(rec)
+
+        report = _fly(scenario, setup, algorithm, team, period_s, budget_s, record, ready_timeout_s)
+        recorder.finish(report, setup)
+        return report
+    finally:
+        recorder.close()
+
+
+def _fly(scenario: Scenario, setup: TeamSetup, algorithm: str, team: Team | None, period_s: float | None,
+         budget_s: float, on_stage: Callable[[StageRecord], None] | None,
+         ready_timeout_s: float) -> MissionReport | PlaneMissionReport:
     t0 = time.monotonic()
     flight = fly(team if team is not None else SpawnedTeam(ready_timeout_s=ready_timeout_s), setup, algorithm,
                  period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s)

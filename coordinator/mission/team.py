@@ -38,7 +38,23 @@ from scenario.world import TeamWorld
 if TYPE_CHECKING:
     from .stage_clock import StageClock
 
-__all__ = ["TeamSetup", "Team"]
+__all__ = ["AgentRecords", "TeamSetup", "Team"]
+
+
+@dataclass(frozen=True)
+class AgentRecords:
+    """Where every agent records its own view (``--record-agents``).
+
+    Attributes
+    ----------
+    directory : str
+        Each agent process writes ``agent-N-PID.rrd`` here (:func:`agent.recording.agent_record_path`).
+    recording_id : str
+        The coordinator's recording id, so the files merge into its recording.
+    """
+
+    directory: str
+    recording_id: str
 
 
 @dataclass(frozen=True)
@@ -62,6 +78,8 @@ class TeamSetup:
         Seed of the link model's random draws.
     scenario_path : str or None
         The scenario file, for agent and netsim processes that load it themselves.
+    agent_records : AgentRecords or None
+        Whether and where the agents record their own views.
     """
 
     world: TeamWorld
@@ -71,6 +89,7 @@ class TeamSetup:
     faults_path: str | None = None
     seed: int = 0
     scenario_path: str | None = None
+    agent_records: AgentRecords | None = None
 
 
 class Team(Protocol):
