@@ -23,6 +23,7 @@ BENCHMARKS: dict[str, str] = {
     "faults": "bench.faults",
     "transport": "bench.transport",
     "containers": "bench.containers",
+    "recording": "bench.recording",
 }
 
 

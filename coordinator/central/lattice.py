@@ -83,6 +83,8 @@ class SimulationResult:
         :func:`planners.plan_lattice_with_fallback`), ``None`` if nothing did.
     leaders : tuple of (int or None), length S
         The best leader of each stage, for ``best-leader``.
+    plans : tuple of ndarray of int64, shape (N, L), length S
+        Each stage's planned paths over rows ``k+1 .. k+L`` (recordings draw them).
     """
 
     algorithm: str
@@ -91,6 +93,7 @@ class SimulationResult:
     plan_time_s: tuple[float, ...]
     fallbacks: tuple[str | None, ...]
     leaders: tuple[int | None, ...] = ()
+    plans: tuple[np.ndarray, ...] = ()
 
     @property
     def stages(self) -> int:
@@ -207,6 +210,7 @@ def simulate(
     times: list[float] = []
     fallbacks: list[str | None] = []
     leaders: list[int | None] = []
+    plans: list[np.ndarray] = []
     for k in range(n_stages):
         window = field.window(k, spec.lookahead)
         try:
@@ -224,9 +228,11 @@ def simulate(
         times.append(plan.elapsed_s)
         fallbacks.append(plan.fallback)
         leaders.append(plan.leader)
+        plans.append(np.asarray(plan.paths, dtype=np.int64))
         if on_stage is not None:
             on_stage(
                 PlannedStage(k, n_stages, tuple(map(int, traj[k])), plan, tuple(map(int, traj[k + 1])), stage_return)
             )
     traj.setflags(write=False)
-    return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders))
+    return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders),
+                            tuple(plans))

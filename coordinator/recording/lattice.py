@@ -6,8 +6,9 @@ judged them, contingencies, its events, the return, the stage's latency), so a l
 follows the mission. When the report is made, the rest goes in at the stages it belongs to: the
 centralised plan from the team's own state at each stage (beside the committed one, so a
 divergence shows), the centralised reference run, each link's state and messages as the netsim
-counted them, the faults applied, the violations and the centralised plots. Nothing is computed
-on the mission's critical path but the live part's few log calls.
+counted them, the faults applied, the violations and the centralised plots, each series in one
+columnar call. Styling (colours, sizes, labels) is logged once, statically, so a stage costs only
+its data: a handful of log calls.
 """
 
 from __future__ import annotations
@@ -85,7 +86,8 @@ class LatticeRecorder:
         self.n = int(self.trajectory[0].shape[0])
         self._t0: float | None = None
         self._times: dict[int, float] = {}
-        self._cumulative = 0.0
+        self._returns: list[float] = []
+        self._total = 0.0
         self._world()
         self._at(0)
         self._positions(0)
@@ -95,14 +97,15 @@ class LatticeRecorder:
     def simulated(self, stage: PlannedStage) -> None:
         """One stage of ``simulate`` (its progress callback)."""
         assert stage.plan.paths is not None
-        self._at(stage.stage)
-        self._plans(PLANS, stage.stage, np.asarray(stage.plan.paths, dtype=np.int64))
-        self._returns("centralised", stage.stage, stage.stage_return)
+        k = stage.stage
+        self._at(k)
+        self._plans(PLANS, k, np.asarray(stage.plan.paths, dtype=np.int64))
         if stage.plan.fallback is not None:
-            self.stream.log(LOG_EVENTS, self._rr.TextLog(f"stage {stage.stage}: {stage.plan.fallback}", level="WARN"))
+            self.stream.log(LOG_EVENTS, self._rr.TextLog(f"stage {k}: {stage.plan.fallback}", level="WARN"))
+        self._returns.append(float(stage.stage_return))
         self.trajectory.append(np.asarray(stage.next_positions, dtype=np.int64))
-        self._at(stage.stage + 1)
-        self._positions(stage.stage + 1)
+        self._at(k + 1)
+        self._positions(k + 1)
 
     def flown(self, rec: StageRecord) -> None:
         """One finished stage of a mission (the stage clock's ``on_stage``)."""
@@ -113,14 +116,13 @@ class LatticeRecorder:
         paths = np.array([np.rint(np.asarray(rec.plans[n], dtype=np.float64).reshape(-1)) for n in range(self.n)],
                          dtype=np.int64)
         self._plans(PLANS, k, paths)
-        here = self.trajectory[k]
         flew = [n for n in range(self.n) if rec.contingency.get(n)]
         if flew:
-            s.log(CONTINGENCY, rr.Points2D(lattice_points(here[flew], k, self.field.x_min), radii=0.6,
-                                           colors=[(250, 200, 0)] * len(flew),
+            s.log(CONTINGENCY, rr.Points2D(lattice_points(self.trajectory[k][flew], k, self.field.x_min),
                                            labels=[f"UAV {n}: contingency" for n in flew]))
-        else:
+        elif k and self._flew_before:
             s.log(CONTINGENCY, rr.Clear(recursive=False))
+        self._flew_before = bool(flew)
         for event in rec.events:
             s.log(LOG_EVENTS, rr.TextLog(f"stage {k}: {event}", level="WARN"))
         if rec.missing:
@@ -129,7 +131,11 @@ class LatticeRecorder:
         if rec.last_commit_at is not None:
             s.log(f"{PLOTS}/latency", rr.Scalars(rec.last_commit_at - rec.started_at))
         nxt = paths[:, 0]
-        self._returns("decentralised", k, self._collected(k + 1, nxt))
+        value = self._collected(k + 1, nxt)
+        self._returns.append(value)
+        self._total = self._total + value
+        s.log(f"{PLOTS}/return/decentralised", rr.Scalars(value))
+        s.log(f"{PLOTS}/cumulative/decentralised", rr.Scalars(self._total))
         self.trajectory.append(nxt)
         self._at(k + 1, rec.finished_at)
         self._positions(k + 1)
@@ -137,8 +143,8 @@ class LatticeRecorder:
     # -- after the run ------------------------------------------------------------------
 
     def simulation_done(self, result: SimulationResult) -> None:
-        """Nothing more to add for ``simulate``; kept for symmetry with :meth:`mission_done`."""
-        del result
+        """The returns of ``simulate``, as one series each."""
+        self._series("centralised", list(result.stage_returns))
 
     def mission_done(self, report: MissionReport) -> None:
         """What the report adds: centralised plans and run, links, faults, violations, plots."""
@@ -146,47 +152,50 @@ class LatticeRecorder:
         traj = np.asarray(report.trajectory, dtype=np.int64)
         ref = np.asarray(report.centralised.trajectory, dtype=np.int64)
         states = link_states(report.records, self.n, report.netsim)
-        per_stage_link = report.netsim.get("per_stage_link", {})
-        per_stage = report.netsim.get("per_stage", {})
-        cumulative = 0.0
-        for k, rec in enumerate(report.records):
-            self._at(k, rec.started_at)
-            central = self._central_plan(k, traj[k])
+        for k in range(len(report.records)):
+            self._at(k)
+            if k < len(report.centralised.plans) and np.array_equal(traj[k], ref[k]):
+                central: np.ndarray | None = report.centralised.plans[k]  # the same state: the same plan
+            else:
+                central = self._central_plan(k, traj[k])
             if central is not None:
-                self._plans(CENTRAL, k, central, radius=0.05)
-            s.log(REFERENCE, rr.Points2D(lattice_points(ref[k], k, self.field.x_min), radii=0.25,
-                                         colors=[(40, 40, 40)] * self.n,
-                                         labels=[f"UAV {n} (centralised run)" for n in range(self.n)]))
-            stage_states = states[k] if k < len(states) else []
-            strips = [lattice_points(traj[k][a:a + 2], k, self.field.x_min) for a in range(len(stage_states))]
-            s.log(LINKS_MAP, rr.LineStrips2D(strips, radii=0.1, colors=[LINK_COLOURS[st] for st in stage_states]),
-                  rr.AnyValues(link=[f"{a}-{a + 1}" for a in range(len(stage_states))],
-                               state=[str(st) for st in stage_states]))
-            counts = per_stage_link.get(str(k), {})
-            for a in range(self.n - 1):
-                both = [counts.get(f"{a}->{a + 1}", {}), counts.get(f"{a + 1}->{a}", {})]
-                s.log(f"{link_entity(a)}/messages", rr.Scalars(float(sum(c.get("sent", 0) for c in both))))
-                dropped = sum(c.get("dropped_range", 0) + c.get("dropped_fault", 0) for c in both)
-                s.log(f"{link_entity(a)}/dropped", rr.Scalars(float(dropped)))
-            s.log(f"{PLOTS}/messages", rr.Scalars(float(per_stage.get(str(k), {}).get("sent", 0))))
-            value = float(report.centralised.stage_returns[k])
-            cumulative += value
-            s.log(f"{PLOTS}/return/centralised", rr.Scalars(value))
-            s.log(f"{PLOTS}/cumulative/centralised", rr.Scalars(cumulative))
-        self._at(len(report.records), None)
-        s.log(REFERENCE, rr.Points2D(lattice_points(ref[-1], len(ref) - 1, self.field.x_min), radii=0.25,
-                                     colors=[(40, 40, 40)] * self.n))
+                self._plans(CENTRAL, k, central)
+            s.log(REFERENCE, rr.Points2D.from_fields(positions=lattice_points(ref[k], k, self.field.x_min)))
+            row = states[k] if k < len(states) else []
+            strips = [lattice_points(traj[k][a:a + 2], k, self.field.x_min) for a in range(len(row))]
+            s.log(LINKS_MAP, rr.LineStrips2D(strips, colors=[LINK_COLOURS[st] for st in row]),
+                  rr.AnyValues(link=[f"{a}-{a + 1}" for a in range(len(row))], state=[str(st) for st in row]))
+        self._at(len(report.records))
+        s.log(REFERENCE, rr.Points2D.from_fields(positions=lattice_points(ref[-1], len(ref) - 1, self.field.x_min)))
+        self._mission_series(report)
         for entry in report.faults()["applied"]:
-            self._at(int(entry.get("stage", 0)), None)
+            self._at(int(entry.get("stage", 0)))
             s.log(LOG_FAULTS, rr.TextLog(fault_log_line(entry), level="WARN"))
         for v in report.violations():
             k = int(v["stage"])
-            self._at(k + 1, None)
+            self._at(k + 1)
             a, b = v["pair"]
             mid = lattice_points(np.array([(traj[k + 1][a] + traj[k + 1][b]) / 2.0]), k + 1, self.field.x_min)
-            s.log(VIOLATIONS, rr.Points2D(mid, radii=0.8, colors=[(200, 0, 200)], labels=["violation"]))
+            s.log(VIOLATIONS, rr.Points2D(mid, labels=["violation"]))
             s.log(LOG_EVENTS, rr.TextLog(f"stage {k}: UAVs {a} and {b} {v['spacing']:g} apart: {v['cause']}",
                                          level="ERROR"))
+
+    def _mission_series(self, report: MissionReport) -> None:
+        """Per-stage series only the netsim and the centralised run know, one call each."""
+        stages = len(report.records)
+        per_stage_link = report.netsim.get("per_stage_link", {})
+        per_stage = report.netsim.get("per_stage", {})
+        for a in range(self.n - 1):
+            sent, dropped = [], []
+            for k in range(stages):
+                counts = per_stage_link.get(str(k), {})
+                both = [counts.get(f"{a}->{a + 1}", {}), counts.get(f"{a + 1}->{a}", {})]
+                sent.append(float(sum(c.get("sent", 0) for c in both)))
+                dropped.append(float(sum(c.get("dropped_range", 0) + c.get("dropped_fault", 0) for c in both)))
+            self._column(f"{link_entity(a)}/messages", sent)
+            self._column(f"{link_entity(a)}/dropped", dropped)
+        self._column(f"{PLOTS}/messages", [float(per_stage.get(str(k), {}).get("sent", 0)) for k in range(stages)])
+        self._series("centralised", list(report.centralised.stage_returns))
 
     # -- pieces -------------------------------------------------------------------------
 
@@ -202,38 +211,61 @@ class LatticeRecorder:
             self.stream.set_time(Timeline.TIME.value, duration=max(0.0, t - self._t0))
 
     def _world(self) -> None:
-        rr = self._rr
-        self.stream.log(FIELD, rr.Image(field_image(self.field.rows)), static=True)
-        self.stream.log(f"{PLOTS}/return/decentralised", rr.SeriesLines(colors=[(31, 119, 180)], names=["decentralised"]),
-                        static=True)
-        self.stream.log(f"{PLOTS}/return/centralised", rr.SeriesLines(colors=[(60, 60, 60)], names=["centralised"]),
-                        static=True)
-        self.stream.log(f"{PLOTS}/cumulative/decentralised",
-                        rr.SeriesLines(colors=[(31, 119, 180)], names=["decentralised"]), static=True)
-        self.stream.log(f"{PLOTS}/cumulative/centralised",
-                        rr.SeriesLines(colors=[(60, 60, 60)], names=["centralised"]), static=True)
+        """What never changes: the field, and how every entity is drawn."""
+        rr, s = self._rr, self.stream
+        colours = [uav_colour(n) for n in range(self.n)]
+        labels = [f"UAV {n}" for n in range(self.n)]
+        s.log(FIELD, rr.Image(field_image(self.field.rows)), static=True)
+        s.log(UAVS, rr.Points2D.from_fields(colors=colours, labels=labels, radii=0.45), static=True)
+        s.log(TRAILS, rr.LineStrips2D.from_fields(colors=colours, radii=0.12), static=True)
+        s.log(PLANS, rr.LineStrips2D.from_fields(colors=colours, radii=0.08), static=True)
+        s.log(CENTRAL, rr.LineStrips2D.from_fields(colors=colours, radii=0.04), static=True)
+        s.log(REFERENCE, rr.Points2D.from_fields(colors=[(40, 40, 40)], radii=0.25,
+                                                 labels=[f"UAV {n} (centralised run)" for n in range(self.n)]),
+              static=True)
+        s.log(LINKS_MAP, rr.LineStrips2D.from_fields(radii=0.1), static=True)
+        s.log(CONTINGENCY, rr.Points2D.from_fields(colors=[(250, 200, 0)], radii=0.6), static=True)
+        s.log(VIOLATIONS, rr.Points2D.from_fields(colors=[(200, 0, 200)], radii=0.8), static=True)
+        for which, colour in (("decentralised", (31, 119, 180)), ("centralised", (60, 60, 60))):
+            for plot in ("return", "cumulative"):
+                s.log(f"{PLOTS}/{plot}/{which}", rr.SeriesLines(colors=[colour], names=[which]), static=True)
+        self._flew_before = False
 
     def _positions(self, k: int) -> None:
         rr, s = self._rr, self.stream
         xs = self.trajectory[k]
-        s.log(UAVS, rr.Points2D(lattice_points(xs, k, self.field.x_min), radii=0.45,
-                                colors=[uav_colour(n) for n in range(self.n)],
-                                labels=[f"UAV {n}" for n in range(self.n)]),
+        s.log(UAVS, rr.Points2D.from_fields(positions=lattice_points(xs, k, self.field.x_min)),
               rr.AnyValues(lateral=xs.astype(np.int64), row=np.full(self.n, k, dtype=np.int64)))
         past = np.stack(self.trajectory[: k + 1])
-        for n in range(self.n):
-            s.log(f"{TRAILS}/{n}", rr.LineStrips2D([lattice_points(past[:, n], np.arange(k + 1), self.field.x_min)],
-                                                   radii=0.12, colors=[uav_colour(n)]))
+        rows = np.arange(k + 1)
+        s.log(TRAILS, rr.LineStrips2D.from_fields(
+            strips=[lattice_points(past[:, n], rows, self.field.x_min) for n in range(self.n)]))
 
-    def _plans(self, entity: str, k: int, paths: np.ndarray, *, radius: float = 0.08) -> None:
-        """Each UAV's plan over rows ``k+1 .. k+L``, from its position on row ``k``."""
-        rr = self._rr
-        here = self.trajectory[k]
+    def _plans(self, entity: str, k: int, paths: np.ndarray) -> None:
+        """Every UAV's plan over rows ``k+1 .. k+L`` from its position on row ``k``: strip ``n`` is UAV ``n``'s."""
+        xs = np.concatenate([self.trajectory[k][:, None], paths], axis=1)
         rows = np.arange(k, k + paths.shape[1] + 1)
-        for n in range(self.n):
-            xs = np.concatenate([[here[n]], paths[n]])
-            self.stream.log(f"{entity}/{n}", rr.LineStrips2D([lattice_points(xs, rows, self.field.x_min)], radii=radius,
-                                                             colors=[uav_colour(n)]))
+        strips = [lattice_points(xs[n], rows, self.field.x_min) for n in range(self.n)]
+        self.stream.log(entity, self._rr.LineStrips2D.from_fields(strips=strips))
+
+    def _column(self, entity: str, values: list[float]) -> None:
+        """A whole per-stage series in one call (stages ``0 .. len(values) - 1``)."""
+        rr = self._rr
+        stages = np.arange(len(values))
+        indexes = [rr.TimeColumn(Timeline.STAGE.value, sequence=stages)]
+        if self._t0 is not None and all(k in self._times for k in range(len(values))):
+            indexes.append(rr.TimeColumn(Timeline.TIME.value,
+                                         duration=[max(0.0, self._times[k] - self._t0) for k in range(len(values))]))
+        self.stream.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values)))
+
+    def _series(self, which: str, returns: list[float]) -> None:
+        """Return per stage and cumulative, of one run."""
+        cumulative, total = [], 0.0
+        for v in returns:
+            total = total + float(v)
+            cumulative.append(total)
+        self._column(f"{PLOTS}/return/{which}", [float(v) for v in returns])
+        self._column(f"{PLOTS}/cumulative/{which}", cumulative)
 
     def _central_plan(self, k: int, positions: np.ndarray) -> np.ndarray | None:
         """The centralised planner's paths from the team's own positions at stage ``k``."""
@@ -249,11 +281,5 @@ class LatticeRecorder:
         for x in xs:
             col = int(x) - self.field.x_min
             if 0 <= col < self.field.width:
-                total += float(self.field.rows[row, col])
+                total = total + float(self.field.rows[row, col])
         return total
-
-    def _returns(self, series: str, k: int, value: float) -> None:
-        rr = self._rr
-        self._cumulative += value
-        self.stream.log(f"{PLOTS}/return/{series}", rr.Scalars(value))
-        self.stream.log(f"{PLOTS}/cumulative/{series}", rr.Scalars(self._cumulative))

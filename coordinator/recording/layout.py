@@ -4,7 +4,8 @@ One layout for every run, so a recording of ``simulate`` and one of ``mission`` 
 the tests read them back by the same names (``docs/formats.md``, "Recordings"):
 
 * ``world/…`` — the map: the field (lattice) or threats, targets and the Voronoi graph (plane),
-  the UAVs, their trails and committed plans, the centralised plans, links, markers;
+  the UAVs, their trails and committed plans, the centralised plans, links, markers (an entity
+  holds the whole team: point or strip ``n`` is UAV ``n``'s);
 * ``links/A-B/…`` — per adjacent pair: messages per stage (both directions);
 * ``plots/…`` — scalar series: returns, latency, messages;
 * ``log/…`` — text: faults applied, the coordinator's events, per-stage notes;

@@ -66,12 +66,13 @@ class PlaneRecorder:
 
     def _paths(self, entity: str, candidates: Sequence[VehicleCandidates], choices: Sequence[int | None],
                radius: float) -> None:
+        """The chosen paths, one strip per UAV that has one (``uav`` names whose)."""
         rr = self._rr
-        for n, choice in enumerate(choices):
-            if choice is None or choice < 0:
-                continue
-            path = np.asarray(candidates[n].samples[choice], dtype=np.float64).reshape(-1, 2)
-            self.stream.log(f"{entity}/{n}", rr.LineStrips2D([path], radii=radius, colors=[uav_colour(n)]))
+        chosen = [(n, c) for n, c in enumerate(choices) if c is not None and c >= 0]
+        strips = [np.asarray(candidates[n].samples[c], dtype=np.float64).reshape(-1, 2) for n, c in chosen]
+        self.stream.log(entity, rr.LineStrips2D(strips, radii=radius, colors=[uav_colour(n) for n, _ in chosen],
+                                                labels=[f"UAV {n}" for n, _ in chosen]),
+                        rr.AnyValues(uav=np.array([n for n, _ in chosen], dtype=np.int64)))
 
     def simulated(self, result: PlaneResult) -> None:
         """The central plan of ``simulate``."""

@@ -65,9 +65,16 @@ def test_a_mission_recording_equals_its_report(capsys: pytest.CaptureFixture[str
     assert rec.texts("log/faults") == sorted(((e["stage"], fault_log_line(e)) for e in applied), key=lambda t: t[0])
 
     # Both plans at every stage, the plots, the per-link message counts.
-    for n in range(4):
-        assert len(rec.rows(f"world/plans/{n}")) == report["stages"]
-        assert len(rec.rows(f"world/central/{n}")) == report["stages"]
+    for entity in ("world/plans", "world/central", "world/trails"):
+        rows = rec.rows(entity)
+        assert len(rows) >= report["stages"] and all(len(r["LineStrips2D:strips"]) == 4 for r in rows), entity
+    # Where the team's state is the centralised run's, the centralised plan from it steps where the run did.
+    traj, ref = report["trajectory"], report["centralised"]["trajectory"]
+    central = rec.by_stage("world/central", "LineStrips2D:strips")
+    same = [k for k in range(report["stages"]) if traj[k] == ref[k]]
+    assert same
+    for k in same:
+        assert [round(strip[1][0] - 0.5) for strip in central[k]] == ref[k + 1], k
     returns = rec.by_stage("plots/return/decentralised", "Scalars:scalars")
     assert [returns[k][0] for k in range(report["stages"])] == pytest.approx(report["stage_returns"])
     central = rec.by_stage("plots/return/centralised", "Scalars:scalars")
@@ -103,9 +110,13 @@ def test_record_agents_merges_every_agents_view(capsys: pytest.CaptureFixture[st
         assert rec.rows(f"agents/{n}/messages/in")
     # What agent 1 holds for its right neighbour at stage k is what that neighbour flies next.
     held = rec.by_stage("agents/1/neighbours/2", "LineStrips2D:strips")
-    plans = rec.by_stage("world/plans/2", "LineStrips2D:strips")
-    assert held and all(len(held[k][0]) >= 1 for k in held)
-    assert set(held) <= set(plans)
+    plans = rec.by_stage("world/plans", "LineStrips2D:strips")
+    assert held and set(held) <= set(plans)
+    for k in held:
+        # Agent 1 holds, for stage k + 1, what UAV 2 committed at stage k rolled on one stage
+        # (a strip of the plans starts at the UAV's position: rows k .. k + L).
+        committed = [round(p[0] - 0.5) for p in plans[k][2][2:]]
+        assert [round(p[0] - 0.5) for p in held[k][0]][:-1] == committed, k
     _check_positions(rec, report["trajectory"])
     assert not (tmp_path / "m.rrd.agents").exists(), "the agents' files are merged and removed"
 
@@ -129,7 +140,8 @@ def test_a_simulation_recording_has_the_trajectory(capsys: pytest.CaptureFixture
     result = json.loads(out)
     rec = read_recording(rrd)
     _check_positions(rec, result["trajectory"])
-    assert len(rec.rows("world/plans/0")) == result["stages"]
+    plans = rec.by_stage("world/plans", "LineStrips2D:strips")
+    assert [[round(strip[1][0] - 0.5) for strip in plans[k]] for k in range(result["stages"])] == result["trajectory"][1:]
     returns = rec.by_stage("plots/return/centralised", "Scalars:scalars")
     assert [returns[k][0] for k in range(result["stages"])] == pytest.approx(result["stage_returns"])
 
@@ -144,10 +156,9 @@ def test_a_plane_simulation_recording_has_the_world_and_paths(capsys: pytest.Cap
     rec = read_recording(rrd)
     for entity in ("world/threats", "world/targets", "world/graph"):
         assert rec.static(entity), entity
-    chosen = [n for n in range(len(result["uavs"]))]
-    for n in chosen:
-        strips = rec.rows(f"world/plans/{n}")
-        assert strips and len(strips[0]["LineStrips2D:strips"][0]) > 2, n
+    (row,) = rec.rows("world/plans")
+    assert list(row["uav"]) == list(range(len(result["uavs"])))
+    assert all(len(strip) > 2 for strip in row["LineStrips2D:strips"])
 
 
 @pytest.mark.unit
