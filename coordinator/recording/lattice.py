@@ -88,6 +88,7 @@ class LatticeRecorder:
         self._times: dict[int, float] = {}
         self._returns: list[float] = []
         self._total = 0.0
+        self._flew_before = False  # whether the last stage drew contingency markers
         self._world()
         self._at(0)
         self._positions(0)
@@ -229,7 +230,6 @@ class LatticeRecorder:
         for which, colour in (("decentralised", (31, 119, 180)), ("centralised", (60, 60, 60))):
             for plot in ("return", "cumulative"):
                 s.log(f"{PLOTS}/{plot}/{which}", rr.SeriesLines(colors=[colour], names=[which]), static=True)
-        self._flew_before = False
 
     def _positions(self, k: int) -> None:
         rr, s = self._rr, self.stream
