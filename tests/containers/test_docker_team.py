@@ -197,3 +197,22 @@ def test_a_live_crash_kills_the_container_and_a_new_one_rejoins(docker_image: An
     assert (first + 3, "agent 2 rejoined") in events
     assert report["violations"] == []
     assert _leftovers(docker_image, "livecrash") == []
+
+
+def test_a_container_missions_recording_holds_every_agents_view(docker_image: Any, tmp_path: Path) -> None:
+    from _rrd import read_recording
+
+    from coordinator.recording.session import MissionRecording
+    from coordinator.recording.target import RecordTarget
+
+    rrd = tmp_path / "containers.rrd"
+    recorder = MissionRecording(RecordTarget(rrd, agents=True, recording_id="containers-test"), "optimal")
+    report = run_mission(load_scenario(SCENARIO), "optimal", team=DockerTeam(image=TEST_IMAGE), stages=4,
+                         recorder=recorder).to_json()
+    rec = read_recording(rrd)
+    assert [r.recording_id for r in rec.recordings] == ["containers-test"]
+    lateral = rec.by_stage("world/uavs", "lateral")
+    assert [list(lateral[k]) for k in range(5)] == report["trajectory"]
+    for n in range(4):
+        assert [r["stage"] for r in rec.rows(f"agents/{n}/position")] == list(range(4)), n
+    assert _leftovers(docker_image, report["mission"]) == []
