@@ -9,8 +9,9 @@ the first two.
 
 This file not being in a package, pytest (``prepend`` import mode, the default) puts its
 directory, ``tests/``, on ``sys.path`` when it loads it, before any test module: so the test
-modules of every directory import :mod:`_wait` (waiting for a condition instead of sleeping)
-and :mod:`_scale` (how much of the random sampling runs) from this one place.
+modules of every directory import :mod:`_wait` (waiting for a condition instead of sleeping),
+:mod:`_scale` (how much of the random sampling runs) and :mod:`_cli` (running ``coopsearch`` in
+this process) from this one place.
 """
 
 from __future__ import annotations
