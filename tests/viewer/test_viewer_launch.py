@@ -118,3 +118,35 @@ def test_a_viewer_that_dies_is_reported_with_its_last_line(recording: Path, tmp_
     with pytest.raises(ViewerError, match=r"exited with status 3: Error: address in use$"):
         with WebViewer(recording):
             pass
+
+
+def _fake_rerun(tmp_path: Path, status: int) -> Path:
+    """A stand-in for the rerun binary that writes its arguments next to itself and exits ``status``."""
+    fake = tmp_path / "rerun"
+    fake.write_text(f'#!/bin/sh\necho "$@" > "{tmp_path}/argv"\necho "viewer said no" >&2\nexit {status}\n')
+    fake.chmod(0o755)
+    return fake
+
+
+@pytest.mark.processes
+def test_the_desktop_viewer_opens_the_recording_on_a_display(recording: Path, tmp_path: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(launch, "rerun_binary", lambda: _fake_rerun(tmp_path, 0))
+    assert launch.open_desktop(recording, environ={"DISPLAY": ":99"}) == 0
+    assert (tmp_path / "argv").read_text().split() == [str(recording)]
+
+
+@pytest.mark.processes
+def test_a_desktop_viewer_that_fails_is_reported(recording: Path, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(launch, "rerun_binary", lambda: _fake_rerun(tmp_path, 1))
+    with pytest.raises(ViewerError, match="rerun viewer exited with status 1: viewer said no$") as exc:
+        launch.open_desktop(recording, environ={"WAYLAND_DISPLAY": "wayland-0"})
+    assert exc.value.exit_status == 1
+
+
+@pytest.mark.unit
+def test_no_display_is_refused_before_anything_starts(recording: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(launch, "rerun_binary", lambda: pytest.fail("the viewer was started"))
+    with pytest.raises(ViewerInputError, match="add --web"):
+        launch.open_desktop(recording, environ={})
