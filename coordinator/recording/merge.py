@@ -10,19 +10,12 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from coordinator.viewer.errors import ViewerError
+from coordinator.viewer.launch import rerun_binary
+
 from .stream import RecordingError
 
-__all__ = ["rerun_binary", "merge_recordings"]
-
-
-def rerun_binary() -> Path:
-    """The ``rerun`` executable shipped with the installed rerun-sdk (its viewer and tools)."""
-    import rerun_cli
-
-    path = Path(rerun_cli.__file__).resolve().parent / "rerun"
-    if not path.is_file():
-        raise RecordingError(f"rerun-sdk has no rerun executable at {path}: reinstall rerun-sdk")
-    return path
+__all__ = ["merge_recordings"]
 
 
 def merge_recordings(into: Path, parts: list[Path], *, timeout_s: float = 120.0) -> None:
@@ -31,8 +24,12 @@ def merge_recordings(into: Path, parts: list[Path], *, timeout_s: float = 120.0)
         return
     merged = into.with_name(into.name + ".merging")
     try:
+        binary = rerun_binary()
+    except ViewerError as exc:
+        raise RecordingError(f"cannot merge the agents' recordings: {exc}") from exc
+    try:
         # A crashed agent's file ends without a footer: merge what it holds.
-        command = [str(rerun_binary()), "rrd", "merge", "--continue-on-error", str(into), *map(str, parts),
+        command = [str(binary), "rrd", "merge", "--continue-on-error", str(into), *map(str, parts),
                    "-o", str(merged)]
         done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s, check=False)
     except (OSError, subprocess.TimeoutExpired) as exc:

@@ -10,17 +10,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from coordinator.viewer.launch import NO_LIVE_VIEWER_MESSAGE, live_sink_available
 from scenario import ScenarioError
 
-__all__ = ["RecordTarget", "add_record_arguments", "record_target", "check_writable", "display_available",
-           "NO_DISPLAY"]
-
-#: Said once when ``--view`` finds no display to open a viewer on.
-NO_DISPLAY = "no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): recording to {path} only"
+__all__ = ["RecordTarget", "add_record_arguments", "record_target", "check_writable"]
 
 
 @dataclass(frozen=True)
@@ -48,11 +46,6 @@ class RecordTarget:
     def agents_dir(self) -> Path:
         """Where agents write their own files before the merge."""
         return self.path.with_name(self.path.name + ".agents")
-
-
-def display_available() -> bool:
-    """Whether a desktop viewer could open a window here."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def check_writable(path: str | os.PathLike[str], flag: str) -> Path:
@@ -92,10 +85,8 @@ def record_target(args: argparse.Namespace, default_name: str, *, warn: bool = T
     if path.suffix != ".rrd":
         raise ScenarioError(f"a recording is a .rrd file, not {path.name!r}", source="command line", key="--record")
     live = bool(args.view)
-    if live and not display_available():
+    if live and not live_sink_available():
         if warn:
-            import sys
-
-            print(f"coopsearch: {NO_DISPLAY.format(path=path)}", file=sys.stderr)
+            print(f"coopsearch: {NO_LIVE_VIEWER_MESSAGE.format(path=path)}", file=sys.stderr)
         live = False
     return RecordTarget(path, live=live, agents=agents, recording_id=str(uuid.uuid4()))

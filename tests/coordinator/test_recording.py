@@ -16,6 +16,7 @@ from _rrd import read_recording
 
 from coordinator.mission.analysis import LinkState
 from coordinator.recording.lattice import fault_log_line
+from coordinator.viewer.launch import NO_LIVE_VIEWER_MESSAGE
 from scenario import load_builtin_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -201,8 +202,7 @@ def test_view_without_a_display_says_so_and_records(capsys: pytest.CaptureFixtur
     rrd = tmp_path / "live.rrd"
     code, _, err = run(capsys, "simulate", SCENARIO, "--view", "--record", rrd, "--json")
     assert code == 0
-    assert one_line_error(err) == f"coopsearch: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): " \
-                                  f"recording to {rrd} only"
+    assert one_line_error(err) == f"coopsearch: {NO_LIVE_VIEWER_MESSAGE.format(path=rrd)}"
     assert read_recording(rrd).rows("world/uavs")
 
 
