@@ -152,6 +152,8 @@ class LinkModel:
         self._totals = [0] * len(COUNTERS)
         self._per_stage: dict[int, list[int]] = {}
         self._per_link: dict[tuple[int, int], list[int]] = {}
+        # Per (stage, src, dst): what a figure of link states by stage needs (one list a busy link).
+        self._per_stage_link: dict[tuple[int, int, int], list[int]] = {}
         self._applied: list[dict[str, Any]] = []
         self._clock = (0, 0.0)  # latest (stage, now) seen: the log's monotone clock
         self._schedule = faults
@@ -333,7 +335,10 @@ class LinkModel:
         per_stage = self._per_stage.get(stage)
         if per_stage is None:
             per_stage = self._per_stage[stage] = [0] * len(COUNTERS)
-        for c in (self._totals, link, per_stage):
+        stage_link = self._per_stage_link.get((stage, src, dst))
+        if stage_link is None:
+            stage_link = self._per_stage_link[(stage, src, dst)] = [0] * len(COUNTERS)
+        for c in (self._totals, link, per_stage, stage_link):
             c[_SENT] += 1
             c[_B] += nbytes
             if verdict.delays:
@@ -357,6 +362,12 @@ class LinkModel:
     def _named(c: Iterable[int]) -> dict[str, int]:
         return dict(zip(COUNTERS, c))
 
+    def _stage_links(self) -> dict[str, dict[str, dict[str, int]]]:
+        out: dict[str, dict[str, dict[str, int]]] = {}
+        for (s, a, b), c in sorted(self._per_stage_link.items()):
+            out.setdefault(str(s), {})[f"{a}->{b}"] = {k: n for k, n in zip(COUNTERS, c) if n}
+        return out
+
     def stats(self) -> dict[str, Any]:
         """JSON-able statistics.
 
@@ -365,12 +376,14 @@ class LinkModel:
         dict
             ``{"n_agents", "comm_range", "metric", "seed", "totals": {counter: n},
             "per_stage": {"<stage>": {...}}, "per_link": {"<src>-><dst>": {...}},
+            "per_stage_link": {"<stage>": {"<src>-><dst>": {...}}},
             "faults": [{"index", "spec", "dropped", "delayed", "duplicated"}],
             "applied": [...], "positions": {"<agent>": [..] | None}}``. Counters: ``sent =
             delivered + dropped_range + dropped_fault``; ``dropped_loss`` is the random part
             of ``dropped_fault``; ``duplicated`` counts extra copies; ``delayed`` messages
             whose delivery was delayed by a fault; ``bytes`` offered, ``bytes_delivered``
-            including copies.
+            including copies. ``per_stage_link`` lists only the links that carried messages in
+            a stage, and of each only its nonzero counters.
         """
         return {
             "n_agents": self.n_agents,
@@ -381,6 +394,7 @@ class LinkModel:
             "per_stage": {str(s): self._named(c) for s, c in sorted(self._per_stage.items())},
             "per_link": {f"{a}->{b}": self._named(c)
                          for (a, b), c in sorted(self._per_link.items())},
+            "per_stage_link": self._stage_links(),
             "faults": [{"index": e.index, "spec": e.fault.to_dict(), **e.effects}
                        for e in self._entries],
             "applied": self.applied(),

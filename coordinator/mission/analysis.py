@@ -1,4 +1,4 @@
-"""What a flown mission says about itself: violations, segments, plan differences.
+"""What a flown mission says about itself: violations, segments, link states, plan differences.
 
 Pure functions over the stage records the coordinator kept and the trajectory flown;
 :class:`coordinator.mission.MissionReport` puts them in the report.
@@ -6,6 +6,8 @@ Pure functions over the stage records the coordinator kept and the trajectory fl
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -13,7 +15,7 @@ import numpy as np
 from coordinator.mission.stage_clock import StageRecord
 from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
 
-__all__ = ["violations", "segments", "plan_differences", "stage_cause"]
+__all__ = ["LinkState", "violations", "segments", "link_states", "plan_differences", "stage_cause"]
 
 _DOWN = 0
 
@@ -61,6 +63,28 @@ def violations(trajectory: np.ndarray, spec: LatticeSpec, records: list[StageRec
     return out
 
 
+class LinkState(StrEnum):
+    """The state of the link between adjacent UAVs ``a`` and ``a + 1`` in one stage."""
+
+    UP = "up"
+    DOWN = "down"
+    RANGE = "dropped-range"
+    FAULT = "dropped-fault"
+
+
+def _link_views(rec: StageRecord, a: int) -> tuple[int, int]:
+    """What ``a`` says of its right link and ``a + 1`` of its left one (down if it did not commit)."""
+    b = a + 1
+    ra = rec.links.get(a, (-1, _DOWN))[1] if a not in rec.missing else _DOWN
+    lb = rec.links.get(b, (_DOWN, -1))[0] if b not in rec.missing else _DOWN
+    return ra, lb
+
+
+def _cut(rec: StageRecord, a: int) -> bool:
+    ra, lb = _link_views(rec, a)
+    return ra == _DOWN or lb == _DOWN
+
+
 def segments(records: list[StageRecord], n_agents: int) -> list[dict[str, Any]]:
     """Per stage, the segments the team split into, and links whose two ends disagreed.
 
@@ -71,9 +95,8 @@ def segments(records: list[StageRecord], n_agents: int) -> list[dict[str, Any]]:
         cuts, disagree = [], []
         for a in range(n_agents - 1):
             b = a + 1
-            ra = rec.links.get(a, (-1, _DOWN))[1] if a not in rec.missing else _DOWN
-            lb = rec.links.get(b, (_DOWN, -1))[0] if b not in rec.missing else _DOWN
-            if ra == _DOWN or lb == _DOWN:
+            ra, lb = _link_views(rec, a)
+            if _cut(rec, a):
                 cuts.append(a)
             if a not in rec.missing and b not in rec.missing and ra != lb:
                 disagree.append([a, b])
@@ -83,6 +106,39 @@ def segments(records: list[StageRecord], n_agents: int) -> list[dict[str, Any]]:
             start = a + 1
         bounds.append([start, n_agents - 1])
         out.append({"stage": rec.stage, "segments": bounds, "disagreeing_links": disagree})
+    return out
+
+
+def _dropped(counts: Mapping[str, Mapping[str, int]], a: int, counter: str) -> bool:
+    """Whether the netsim counted ``counter`` on the link ``a -- a + 1``, either way, in one stage."""
+    return any(int(counts.get(key, {}).get(counter, 0)) > 0 for key in (f"{a}->{a + 1}", f"{a + 1}->{a}"))
+
+
+def link_states(records: Sequence[StageRecord], n_agents: int,
+                netsim_stats: Mapping[str, Any]) -> list[list[LinkState]]:
+    """Per stage (one list a record), the state of each adjacent link ``(a, a + 1)``, ``a = 0 .. N-2``.
+
+    A link the team did not cut (as in :func:`segments`) is up. A cut link is
+    :attr:`LinkState.FAULT` if the netsim dropped a message on it, either way, for a fault that
+    stage; else :attr:`LinkState.RANGE` if it dropped one for range; else plainly down (an end
+    that did not commit, or heard nothing without a drop). The drops come from the netsim's
+    ``per_stage_link`` counters (:meth:`netsim.linkmodel.LinkModel.stats`).
+    """
+    per_stage_link = netsim_stats.get("per_stage_link", {})
+    out = []
+    for rec in records:
+        counts = per_stage_link.get(str(rec.stage), {})
+        row = []
+        for a in range(n_agents - 1):
+            if not _cut(rec, a):
+                row.append(LinkState.UP)
+            elif _dropped(counts, a, "dropped_fault"):
+                row.append(LinkState.FAULT)
+            elif _dropped(counts, a, "dropped_range"):
+                row.append(LinkState.RANGE)
+            else:
+                row.append(LinkState.DOWN)
+        out.append(row)
     return out
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from coordinator.central.lattice import SimulationResult, sum_in_order
 from planners import LatticeSpec
 
-from .analysis import plan_differences, segments, violations
+from .analysis import link_states, plan_differences, segments, violations
 from .stage_clock import StageRecord
 
 __all__ = ["MESSAGE_COUNTERS", "MissionReport"]
@@ -72,10 +72,17 @@ class MissionReport:
     def messages(self) -> dict[str, Any]:
         totals = self.netsim.get("totals", {})
         per_stage = self.netsim.get("per_stage", {})
+        per_stage_link = self.netsim.get("per_stage_link", {})
         return {
             "totals": {c: int(totals.get(c, 0)) for c in MESSAGE_COUNTERS},
             "per_stage": [
                 {c: int(per_stage.get(str(k), {}).get(c, 0)) for c in MESSAGE_COUNTERS} for k in range(self.stages)
+            ],
+            # Per stage, per directed link that carried messages: its nonzero counters (as the netsim's).
+            "per_stage_link": [
+                {link: {c: int(n) for c, n in counts.items() if c in MESSAGE_COUNTERS}
+                 for link, counts in per_stage_link.get(str(k), {}).items()}
+                for k in range(self.stages)
             ],
         }
 
@@ -167,6 +174,8 @@ class MissionReport:
             "faults": self.faults(),
             "violations": self.violations(),
             "segments": segments(self.records, self.trajectory.shape[1]),
+            "link_states": [[str(s) for s in row] for row in
+                            link_states(self.records, self.trajectory.shape[1], self.netsim)],
             "comparison": self.comparison(),
             "messages_by_kind": self.netsim.get("kinds", {}),
             "rejected": self.rejected(),
