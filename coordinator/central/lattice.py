@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from planners import ALGORITHMS, InfeasibleError, Plan, PlannerError, plan_lattice_with_fallback
+from planners import ALGORITHMS, InfeasibleError, LatticeSpec, Plan, PlannerError, plan_lattice_with_fallback
 from scenario import LatticeField, Scenario
 from scenario.errors import ScenarioError
 
-__all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns"]
+__all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns", "lattice_world_json"]
 
 #: Keys of :meth:`SimulationResult.to_json`, in order (the distributed mission reuses them).
 SIMULATION_KEYS: tuple[str, ...] = (
@@ -34,6 +34,7 @@ SIMULATION_KEYS: tuple[str, ...] = (
     "stage_returns",
     "plan_time_s",
     "fallbacks",
+    "world",
 )
 
 
@@ -83,6 +84,8 @@ class SimulationResult:
         :func:`planners.plan_lattice_with_fallback`), ``None`` if nothing did.
     leaders : tuple of (int or None), length S
         The best leader of each stage, for ``best-leader``.
+    spec, field : LatticeSpec and LatticeField, optional
+        What was flown over (``world`` in :meth:`to_json`, for figures).
     """
 
     algorithm: str
@@ -91,6 +94,8 @@ class SimulationResult:
     plan_time_s: tuple[float, ...]
     fallbacks: tuple[str | None, ...]
     leaders: tuple[int | None, ...] = ()
+    spec: LatticeSpec | None = None
+    field: LatticeField | None = None
 
     @property
     def stages(self) -> int:
@@ -117,7 +122,23 @@ class SimulationResult:
             "stage_returns": list(self.stage_returns),
             "plan_time_s": list(self.plan_time_s),
             "fallbacks": list(self.fallbacks),
+            "world": None if self.spec is None or self.field is None else lattice_world_json(self.spec, self.field),
         }
+
+
+def lattice_world_json(spec: LatticeSpec, field: LatticeField) -> dict[str, Any]:
+    """The ``"world"`` object of a lattice report: the field and the band, what a figure draws.
+
+    ``field[y][c]`` is the return of position ``x_min + c`` on row ``y`` (row 0 is the start).
+    """
+    return {
+        "kind": "lattice",
+        "field": field.rows.tolist(),
+        "x_min": int(field.x_min),
+        "min_separation": spec.min_separation,
+        "max_separation": spec.max_separation,
+        "lookahead": int(spec.lookahead),
+    }
 
 
 def sum_in_order(values: Sequence[float]) -> float:
@@ -229,4 +250,5 @@ def simulate(
                 PlannedStage(k, n_stages, tuple(map(int, traj[k])), plan, tuple(map(int, traj[k + 1])), stage_return)
             )
     traj.setflags(write=False)
-    return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders))
+    return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders),
+                            spec=spec, field=field)

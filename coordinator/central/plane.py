@@ -45,6 +45,7 @@ from planners import (
 )
 from planners.plane.candidates import VehicleCandidates, team_candidates
 from planners.plane.returns import decode_return
+from planners.plane.voronoi import VoronoiGraph, voronoi_graph
 from planners.plane.world import PlaneWorld
 from scenario.errors import ScenarioError
 
@@ -52,6 +53,7 @@ __all__ = [
     "HEURISTICS",
     "UavResult",
     "PlaneResult",
+    "plane_world_json",
     "plane_problem",
     "simulate_plane",
     "export_problem",
@@ -206,9 +208,8 @@ class PlaneResult:
         Keys: ``algorithm``, ``fallback``, ``leader``, ``team_return``, ``choices``,
         ``team_targets``, ``distinct_targets``, ``total_length_km``, ``uavs`` (one
         :meth:`UavResult.to_json` each), ``timings_s`` (``candidates``, ``problem``,
-        ``plan``, ``total``) and ``world`` (sizes and settings).
+        ``plan``, ``total``) and ``world`` (:func:`plane_world_json`).
         """
-        w = self.world
         return {
             "algorithm": self.algorithm,
             "fallback": self.plan.fallback,
@@ -225,18 +226,48 @@ class PlaneResult:
                 "plan": self.plan_time_s,
                 "total": self.total_time_s,
             },
-            "world": {
-                "n_vehicles": w.n_vehicles,
-                "n_threats": w.n_threats,
-                "n_targets": w.n_targets,
-                "k": w.k,
-                "samples": w.samples,
-                "sensor_width": w.sensor_width,
-                "min_separation": w.min_separation,
-                "max_separation": w.max_separation,
-                "threat_weight": w.threat_weight,
-            },
+            "world": plane_world_json(self.world, self.candidates),
         }
+
+
+def plane_world_json(world: PlaneWorld, candidates: Sequence[VehicleCandidates],
+                     graph: VoronoiGraph | None = None) -> dict[str, Any]:
+    """The ``"world"`` object of a plane report: sizes, settings and what a figure draws.
+
+    Geometry in km: ``area`` ``[x0, x1, y0, y1]``, ``threats`` (with ``threat_radii``),
+    ``targets``, ``starts``, ``goals``; ``graph`` the Voronoi graph (``nodes`` positions,
+    ``edges`` index pairs, ``blocked`` per edge); ``candidates`` per UAV, per candidate its
+    ``waypoints``, the ``targets`` it senses and its ``length_km`` (choices index these).
+
+    Notes
+    -----
+    Builds the Voronoi graph unless ``graph`` is given (milliseconds).
+    """
+    vg = graph if graph is not None else voronoi_graph(world)
+    return {
+        "kind": "plane",
+        "n_vehicles": world.n_vehicles,
+        "n_threats": world.n_threats,
+        "n_targets": world.n_targets,
+        "k": world.k,
+        "samples": world.samples,
+        "sensor_width": world.sensor_width,
+        "min_separation": world.min_separation,
+        "max_separation": world.max_separation,
+        "threat_weight": world.threat_weight,
+        "area": [float(v) for v in world.area],
+        "threats": world.threats.tolist(),
+        "threat_radii": world.threat_radii.tolist(),
+        "targets": world.targets.reshape(-1, 2).tolist(),
+        "starts": world.starts.tolist(),
+        "goals": world.goals.tolist(),
+        "graph": {"nodes": vg.positions.tolist(), "edges": vg.edges.tolist(), "blocked": vg.blocked.tolist()},
+        "candidates": [
+            [{"waypoints": c.waypoints[i].tolist(), "targets": [int(j) for j in np.flatnonzero(c.sensed[i])],
+              "length_km": float(c.length[i])} for i in range(c.k)]
+            for c in candidates
+        ],
+    }
 
 
 def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:

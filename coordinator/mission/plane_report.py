@@ -8,6 +8,7 @@ centralised plan over the same candidate sets (:func:`coordinator.central.plane.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +19,8 @@ from .stage_clock import StageRecord
 
 if TYPE_CHECKING:
     from coordinator.central.plane import PlaneResult
+    from planners.plane.candidates import VehicleCandidates
+    from planners.plane.world import PlaneWorld
 
 __all__ = ["PlaneMissionReport", "choice_of"]
 
@@ -36,6 +39,8 @@ class PlaneMissionReport:
     processes: dict[str, Any]
     startup_s: float
     wall_s: float
+    plane: PlaneWorld | None = None
+    candidates: Sequence[VehicleCandidates] = ()
 
     @property
     def matches_centralised(self) -> bool:
@@ -47,7 +52,7 @@ class PlaneMissionReport:
         cen = self.centralised
         rec = self.record
         return {
-            "world": "plane",
+            "world": self._world(),
             "algorithm": self.algorithm,
             "choices": self.choices,
             "centralised": None if cen is None else {
@@ -67,6 +72,16 @@ class PlaneMissionReport:
             "startup_s": self.startup_s,
             "wall_s": self.wall_s,
         }
+
+
+    def _world(self) -> dict[str, Any]:
+        """The ``"world"`` object (:func:`coordinator.central.plane.plane_world_json`); just its kind
+        when the world is not known."""
+        if self.plane is None:
+            return {"kind": "plane"}
+        from coordinator.central.plane import plane_world_json
+
+        return plane_world_json(self.plane, self.candidates)
 
 
 def choice_of(samples: np.ndarray, plan: np.ndarray) -> int | None:

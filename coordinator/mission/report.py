@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from coordinator.central.lattice import SimulationResult, sum_in_order
+from coordinator.central.lattice import SimulationResult, lattice_world_json, sum_in_order
 from planners import LatticeSpec
 
 from .analysis import link_states, plan_differences, segments, violations
@@ -185,4 +185,6 @@ class MissionReport:
             "mission": self.mission,
             "startup_s": self.startup_s,
             "wall_s": self.wall_s,
+            "world": None if self.spec is None or self.lattice_field is None
+            else lattice_world_json(self.spec, self.lattice_field),
         }

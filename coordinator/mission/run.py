@@ -155,7 +155,7 @@ def _plane_report(scenario: Scenario, setup: TeamSetup, algorithm: str, flight: 
     except InfeasibleError:
         centralised = None
     return PlaneMissionReport(algorithm, flight.transport, flight.mission, choices, centralised, rec, flight.netsim,
-                              flight.processes, flight.startup_s, wall_s)
+                              flight.processes, flight.startup_s, wall_s, plane=world.plane, candidates=cands)
 
 
 _REPORTS: dict[WorldKind, Callable[[Scenario, TeamSetup, str, Flight, float], Any]] = {

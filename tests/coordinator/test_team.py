@@ -81,6 +81,6 @@ def test_an_infeasible_plane_mission_keeps_its_report(tmp_path: Path, capsys: py
                                                                            "max_separation = 0.25"))
     assert main(["mission", str(tight), "--in-memory", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["world"] == "plane" and report["centralised"] is None
+    assert report["world"]["kind"] == "plane" and report["centralised"] is None
     assert report["matches_centralised"] is False
     assert report["contingency"] == [0, 1, 2]
