@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from coordinator.central.plane import plane_problem, simulate_plane
-from coordinator.cli.plane_figure import plot_plane
+from coordinator.figures.plane import plot_plane
 from planners import ALGORITHMS, ChainProblem, InfeasibleError, Plan, plan_candidates
 from planners import InfeasibleError as PlannerInfeasible
 from planners.plane.candidates import VehicleCandidates, team_candidates

@@ -10,8 +10,8 @@
     ``deploy``: a mission as a Compose project (``deploy compose``).
 :mod:`coordinator.cli.output`, :mod:`coordinator.cli.progress`
     JSON and tables; the stderr progress bar.
-:mod:`coordinator.cli.plane_figure`
-    The plane world drawn in the style of the paper's figures.
+:mod:`coordinator.cli.figure_commands`
+    ``figure``: a report drawn in the style of the paper's figures (:mod:`coordinator.figures`).
 """
 
 from .app import Command, build_parser, commands, main, register

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.path import Path as MplPath
 
-from coordinator.cli.plane_figure import footprint_path, plot_plane
+from coordinator.figures.plane import footprint_path, plot_plane
 from planners.plane.candidates import team_candidates
 from planners.plane.world import random_world
 
