@@ -45,13 +45,14 @@ __all__ = [
     "positive_int",
     "add_algorithm_argument",
     "add_json_argument",
+    "add_figure_argument",
     "DEMO_ALGORITHMS",
     "DEMO_SCENARIO",
 ]
 
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
 COMMAND_MODULES: tuple[str, ...] = ("coordinator.cli.mission_commands", "coordinator.cli.fault_commands",
-                                     "coordinator.cli.deploy_commands")
+                                     "coordinator.cli.deploy_commands", "coordinator.cli.figure_commands")
 
 #: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
 DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))
@@ -143,6 +144,18 @@ def add_json_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
 
 
+def add_figure_argument(parser: argparse.ArgumentParser) -> None:
+    """``--figure FIG.png``: after the run, also draw the report's default figure (as ``figure`` does)."""
+    parser.add_argument("--figure", metavar="FIG.png", help="also draw the report's default figure (see `figure`)")
+
+
+def _write_figure(report: dict, path: str | None) -> None:
+    if path:
+        from coordinator.cli.figure_commands import write_figure
+
+        write_figure(report, path)
+
+
 # --- built-in subcommands ------------------------------------------------------------
 
 
@@ -160,6 +173,7 @@ def _configure_simulate(p: argparse.ArgumentParser) -> None:
         "--export-problem", metavar="FILE", help="plane scenarios: also write the candidates problem solved"
     )
     add_json_argument(p)
+    add_figure_argument(p)
 
 
 def _configure_demo(p: argparse.ArgumentParser) -> None:
@@ -194,6 +208,7 @@ def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
     if args.export_problem:
         write_problem(args.export_problem, result.world, result.candidates)
     print(output.dumps(result.to_json()) if args.json else format_plane(result))
+    _write_figure(result.to_json(), args.figure)
     return 0
 
 
@@ -205,6 +220,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         raise ScenarioError("only plane scenarios export a problem", source="command line", key="--export-problem")
     result = _simulate_lattice(scenario, args.algorithm, json_out=args.json)
     print(output.dumps(result.to_json()) if args.json else output.format_simulation(result, scenario))
+    _write_figure(result.to_json(), args.figure)
     return 0
 
 

@@ -10,7 +10,7 @@ import sys
 from enum import StrEnum
 from typing import TYPE_CHECKING
 
-from coordinator.cli.app import Command, add_json_argument, positive_int
+from coordinator.cli.app import Command, add_figure_argument, add_json_argument, positive_int
 from coordinator.errors import CoordinatorError
 from coordinator.mission.docker_engine import DEFAULT_IMAGE
 from netsim.messages import PROTOCOL_ALGORITHMS
@@ -44,6 +44,7 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--report", metavar="FILE.json", help="also write the JSON report (as --json prints it) to FILE")
     add_json_argument(p)
+    add_figure_argument(p)
 
 
 def _positive(name: str, value: float | None) -> None:
@@ -115,6 +116,10 @@ def _run_mission(args: argparse.Namespace) -> int:
         print(format_plane_mission(result))
     else:
         print(format_mission(result))
+    if args.figure:
+        from coordinator.cli.figure_commands import write_figure
+
+        write_figure(result.to_json(), args.figure)
     return 0
 
 
