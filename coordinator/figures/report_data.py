@@ -232,7 +232,10 @@ def comparison(report: Any, source: str = "report") -> Comparison:
     if not isinstance(cen, Mapping):
         raise r.fail("centralised", "not a centralised run (only a mission report has one)")
     first = r.get("first_divergence")
-    diffs = r.get("plan_differences", r.get("comparison"), "comparison.")
+    compared = r.get("comparison")
+    if not isinstance(compared, Mapping):
+        raise r.fail("comparison", "not a comparison object")
+    diffs = r.get("plan_differences", compared, "comparison.")
     try:
         differences = tuple((int(d["stage"]), tuple(int(a) for a in d["agents"])) for d in diffs)
     except (TypeError, KeyError, ValueError) as exc:

@@ -84,7 +84,9 @@ def _on_white(colour: str, alpha: float) -> tuple[float, ...]:
 
 
 def _distinct(rgb: np.ndarray) -> int:
-    return len(np.unique((rgb * 255).astype(np.uint8).reshape(-1, 3), axis=0))
+    """Distinct colours (8 bits a channel)."""
+    q = np.rint(rgb * 255).astype(np.int32).reshape(-1, 3)
+    return len(np.unique((q[:, 0] << 16) | (q[:, 1] << 8) | q[:, 2]))
 
 
 def _drawn(report: dict[str, Any], tmp_path: Path, kind: FigureKind | None = None) -> np.ndarray:
@@ -193,6 +195,8 @@ BAD: dict[str, Callable[[Path, dict, dict], tuple[list[object], str]]] = {
     "paths from plane": lambda t, s, p: ([_write(t, "p.json", p), "--kind", "paths"], "world.kind"),
     "unknown kind": lambda t, s, p: ([_write(t, "s.json", s), "--kind", "map"], "unknown kind 'map'"),
     "bad trajectory": lambda t, s, p: ([_write(t, "t.json", {**s, "trajectory": "x"})], "trajectory"),
+    "bad comparison": lambda t, s, p: ([_write(t, "c.json", {**s, "centralised": s, "first_divergence": None,
+                                                             "comparison": None})], "comparison"),
 }
 
 
