@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from planners import ALGORITHMS, InfeasibleError, Plan, PlannerError, plan_lattice_with_fallback
+from planners import ALGORITHMS, InfeasibleError, LatticeSpec, Plan, PlannerError, plan_lattice_with_fallback
 from scenario import LatticeField, Scenario
 from scenario.errors import ScenarioError
 
-__all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns"]
+__all__ = ["SIMULATION_KEYS", "PlannedStage", "SimulationResult", "simulate", "collected_returns", "lattice_world_json"]
 
 #: Keys of :meth:`SimulationResult.to_json`, in order (the distributed mission reuses them).
 SIMULATION_KEYS: tuple[str, ...] = (
@@ -34,6 +34,7 @@ SIMULATION_KEYS: tuple[str, ...] = (
     "stage_returns",
     "plan_time_s",
     "fallbacks",
+    "world",
 )
 
 
@@ -85,6 +86,8 @@ class SimulationResult:
         The best leader of each stage, for ``best-leader``.
     plans : tuple of ndarray of int64, shape (N, L), length S
         Each stage's planned paths over rows ``k+1 .. k+L`` (recordings draw them).
+    spec, field : LatticeSpec and LatticeField, optional
+        What was flown over (``world`` in :meth:`to_json`, for figures).
     """
 
     algorithm: str
@@ -94,6 +97,8 @@ class SimulationResult:
     fallbacks: tuple[str | None, ...]
     leaders: tuple[int | None, ...] = ()
     plans: tuple[np.ndarray, ...] = ()
+    spec: LatticeSpec | None = None
+    field: LatticeField | None = None
 
     @property
     def stages(self) -> int:
@@ -120,7 +125,23 @@ class SimulationResult:
             "stage_returns": list(self.stage_returns),
             "plan_time_s": list(self.plan_time_s),
             "fallbacks": list(self.fallbacks),
+            "world": None if self.spec is None or self.field is None else lattice_world_json(self.spec, self.field),
         }
+
+
+def lattice_world_json(spec: LatticeSpec, field: LatticeField) -> dict[str, Any]:
+    """The ``"world"`` object of a lattice report: the field and the band, what a figure draws.
+
+    ``field[y][c]`` is the return of position ``x_min + c`` on row ``y`` (row 0 is the start).
+    """
+    return {
+        "kind": "lattice",
+        "field": field.rows.tolist(),
+        "x_min": int(field.x_min),
+        "min_separation": spec.min_separation,
+        "max_separation": spec.max_separation,
+        "lookahead": int(spec.lookahead),
+    }
 
 
 def sum_in_order(values: Sequence[float]) -> float:
@@ -235,4 +256,4 @@ def simulate(
             )
     traj.setflags(write=False)
     return SimulationResult(algorithm, traj, tuple(returns), tuple(times), tuple(fallbacks), tuple(leaders),
-                            tuple(plans))
+                            tuple(plans), spec=spec, field=field)
