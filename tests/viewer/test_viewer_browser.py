@@ -175,3 +175,44 @@ def test_the_web_viewer_shows_the_recording(recording: Path, browser: Any, tmp_p
             assert blank_reason(first) is not None
     finally:
         context.close()
+
+
+def field_drawn(rgb: np.ndarray) -> str | None:
+    """Why the screenshot does not show a coopsearch lattice map, or None if it does: the field's
+    opportunities (green) and hazards (red) each cover a part of the picture."""
+    r, g, b = (rgb[..., i].astype(np.int16) for i in range(3))
+    green = float(np.mean((g - r > 40) & (g - b > 30)))
+    red = float(np.mean((r - g > 60) & (r - b > 60)))
+    if green < 0.005 or red < 0.002:
+        return f"green {green:.2%} and red {red:.2%} of the pixels: no field drawn"
+    return None
+
+
+@pytest.mark.processes
+@pytest.mark.browser
+def test_the_web_viewer_opens_a_coopsearch_recording_on_its_map(browser: Any, tmp_path: Path) -> None:
+    from coordinator.cli import main
+
+    rrd = tmp_path / "simulate.rrd"
+    assert main(["simulate", str(Path(__file__).resolve().parents[2] / "examples" / "scenario.toml"),
+                 "--record", str(rrd), "--json"]) == 0
+    context = browser.new_context(viewport={"width": 1024, "height": 640})
+    try:
+        page = context.new_page()
+        page.route("**/*", _local_only)
+        page.set_content("<html><body style='margin:0;background:#fff'></body></html>")
+        assert field_drawn(_rgb(page.screenshot())) is not None  # the same check fails on a blank page
+        with WebViewer(rrd, renderer=Renderer.WEBGL) as viewer:
+            page.goto(viewer.url)
+            shot = _rgb(page.screenshot())
+            deadline = time.monotonic() + RENDER_TIMEOUT_S
+            while field_drawn(shot) is not None and time.monotonic() < deadline:
+                shot = _rgb(page.screenshot())
+        saved = tmp_path / "coopsearch.png"
+        image.imsave(saved, shot)
+        # The blueprint opens the map without a click: the field is on screen.
+        assert field_drawn(shot) is None, f"{saved}: {field_drawn(shot)}"
+        packed = shot.reshape(-1, 3).astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
+        assert len(np.unique(packed)) >= MIN_COLOURS
+    finally:
+        context.close()
