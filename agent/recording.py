@@ -158,7 +158,8 @@ class AgentRecorder:
 
 
 def field_image(rows: np.ndarray, scale: float | None = None) -> np.ndarray:
-    """A lattice field as an RGB image: opportunities green, hazards red, zero near white.
+    """A lattice field as an RGB image: opportunities blue, hazards red, zero near white (the
+    figures' diverging map).
 
     The shade is a value's magnitude against ``scale`` (default: the largest magnitude in
     ``rows``), so the two kinds stay distinct whatever their size; an agent's window uses the
@@ -167,8 +168,8 @@ def field_image(rows: np.ndarray, scale: float | None = None) -> np.ndarray:
     values = np.asarray(rows, dtype=np.float64)
     top = float(np.max(np.abs(values))) if scale is None and values.size else (scale or 0.0)
     t = np.clip(values / (top or 1.0), -1.0, 1.0)[..., None]
-    white = np.array([245.0, 245.0, 240.0])
-    green = np.array([30.0, 150.0, 60.0])
-    red = np.array([200.0, 40.0, 40.0])
-    rgb = np.where(t >= 0, white + (green - white) * t, white + (red - white) * (-t))
+    white = np.array([247.0, 247.0, 247.0])
+    blue = np.array([33.0, 102.0, 172.0])
+    red = np.array([178.0, 24.0, 43.0])
+    rgb = np.where(t >= 0, white + (blue - white) * t, white + (red - white) * (-t))
     return np.rint(rgb).astype(np.uint8)

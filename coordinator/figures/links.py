@@ -17,20 +17,14 @@ from matplotlib.patches import Patch
 
 from coordinator.mission.analysis import LinkState
 
+from .palette import CENTRALISED, DECENTRALISED, LINK_COLOURS
 from .report_data import Comparison, Flight, LinkMap
 from .style import MARK_ALPHA, MARK_COLOUR, new_figure, save
 
 __all__ = ["LINK_COLOURS", "draw_links", "draw_returns"]
 
-#: Colour of each link state in the map.
-LINK_COLOURS: dict[LinkState, str] = {
-    LinkState.UP: "#d9f0d3",
-    LinkState.DOWN: "#4d4d4d",
-    LinkState.RANGE: "#fdb863",
-    LinkState.FAULT: "#b2182b",
-}
 _ORDER = tuple(LinkState)
-_DECENTRALISED, _CENTRALISED = "#1f77b4", "#7f7f7f"
+_DECENTRALISED, _CENTRALISED = DECENTRALISED, CENTRALISED
 
 
 def _returns_panel(ax: Axes, cmp: Comparison, *, cumulative: bool) -> None:
@@ -62,7 +56,7 @@ def draw_links(links: LinkMap, path_png: str | Path, title: str = "") -> Path:
     cmap = ListedColormap([LINK_COLOURS[s] for s in _ORDER])
     ax.imshow(codes.T, origin="lower", cmap=cmap, vmin=-0.5, vmax=len(_ORDER) - 0.5, aspect="auto",
               interpolation="nearest", extent=(-0.5, n_stages - 0.5, -0.5, n_links - 0.5))
-    ax.set_yticks(range(n_links), [f"{a + 1}-{a + 2}" for a in range(n_links)])
+    ax.set_yticks(range(n_links), [f"{a}-{a + 1}" for a in range(n_links)])
     ax.set_xlabel("stage")
     ax.set_ylabel("link (UAVs)")
     ax.set_title("link state per stage", fontsize=10)

@@ -138,7 +138,7 @@ def draw_plane(
         team_l += cand.length_km
         # earlier UAVs drawn wider, so that shared corridors show every colour
         ax.plot(line[:, 0], line[:, 1], color=colour, linewidth=max(1.2, 3.4 - 0.8 * n), zorder=5,
-                label=f"UAV {n + 1}: path {i}, {len(cand.targets)} targets, {cand.length_km:.2f} km")
+                label=f"UAV {n}: path {i}, {len(cand.targets)} targets, {cand.length_km:.2f} km")
         hit = list(cand.targets)
         ax.scatter(scene.targets[hit, 0], scene.targets[hit, 1], marker="D", s=46, facecolor="none",
                    edgecolor=colour, linewidth=1.4, zorder=7)

@@ -23,23 +23,16 @@ from matplotlib.image import AxesImage  # noqa: E402
 
 from scenario import ScenarioError  # noqa: E402
 
+from .palette import MARK_COLOUR, UAV_COLOURS, uav_colour  # noqa: E402
 from .report_data import Flight, LatticeWorld  # noqa: E402
 
 __all__ = ["UAV_COLOURS", "MARK_COLOUR", "MARK_ALPHA", "FIELD_CMAP", "uav_colour", "outline", "draw_field", "draw_flight",
            "new_figure", "save"]
 
-#: Path colours, cycled: tab10 without its red and blue (the field's ends) and grey.
-UAV_COLOURS: tuple[str, ...] = ("#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf")
-#: Diverging stages and differing steps: markers in this colour, bands of stages in it at MARK_ALPHA.
-MARK_COLOUR = "#ffd700"
+#: Bands of diverging stages are MARK_COLOUR at this opacity.
 MARK_ALPHA = 0.35
 #: Hazards (negative) red, opportunities (positive) blue, 0 white.
 FIELD_CMAP = "RdBu"
-
-
-def uav_colour(n: int) -> str:
-    """Colour of UAV ``n`` (0-based)."""
-    return UAV_COLOURS[n % len(UAV_COLOURS)]
 
 
 def outline(width: float) -> list[pe.AbstractPathEffect]:
@@ -68,7 +61,7 @@ def draw_flight(ax: Axes, flight: Flight, *, width: float = 2.2, label: bool = T
     for n in range(traj.shape[1]):
         colour = uav_colour(n)
         ax.plot(traj[:, n], rows, color=colour, linewidth=width, path_effects=outline(width), zorder=3,
-                label=f"UAV {n + 1}" if label else None)
+                label=f"UAV {n}" if label else None)
         ax.plot([traj[0, n]], [0], "o", color=colour, markeredgecolor="black", markersize=6, zorder=4)
         ax.plot([traj[-1, n]], [rows[-1]], "^", color=colour, markeredgecolor="black", markersize=8, zorder=4)
 

@@ -24,6 +24,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agent.recording import AGENTS_ROOT, field_image
+from coordinator.figures.palette import LINK_COLOURS as FIGURE_LINK_COLOURS
+from coordinator.figures.palette import rgb
+from coordinator.figures.palette import uav_colour as figure_uav_colour
 from coordinator.mission.analysis import LinkState
 
 if TYPE_CHECKING:
@@ -64,24 +67,13 @@ PLOTS = "plots"
 LOG_FAULTS = "log/faults"
 LOG_EVENTS = "log/events"
 
-_PALETTE = np.array([
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194),
-    (23, 190, 207), (188, 189, 34), (127, 127, 127), (214, 39, 40),
-], dtype=np.uint8)
-
-#: Link colours on the map, by state.
-LINK_COLOURS: dict[LinkState, tuple[int, int, int]] = {
-    LinkState.UP: (60, 170, 70),
-    LinkState.DOWN: (140, 140, 140),
-    LinkState.RANGE: (245, 150, 20),
-    LinkState.FAULT: (220, 30, 30),
-}
+#: Link colours on the map, by state (the figures' colours).
+LINK_COLOURS: dict[LinkState, tuple[int, int, int]] = {state: rgb(c) for state, c in FIGURE_LINK_COLOURS.items()}
 
 
 def uav_colour(n: int) -> tuple[int, int, int]:
-    """UAV ``n``'s colour (the same in every view and every figure of a run)."""
-    r, g, b = _PALETTE[n % len(_PALETTE)]
-    return int(r), int(g), int(b)
+    """UAV ``n``'s colour, as in every figure of a run."""
+    return rgb(figure_uav_colour(n))
 
 
 def lattice_points(xs: np.ndarray, rows: np.ndarray | int, x_min: int) -> np.ndarray:

@@ -18,8 +18,9 @@ from coordinator.central.lattice import simulate
 from coordinator.central.plane import simulate_plane
 from coordinator.figures import FigureKind, default_kind, render
 from coordinator.figures.links import LINK_COLOURS
+from coordinator.figures.palette import MARK_COLOUR, uav_colour
 from coordinator.figures.plane import PLANE_COLOURS
-from coordinator.figures.style import MARK_ALPHA, MARK_COLOUR, uav_colour
+from coordinator.figures.style import MARK_ALPHA
 from coordinator.mission import MemoryTeam, run_mission
 from coordinator.mission.analysis import LinkState
 from scenario import load_builtin_scenario, load_scenario
@@ -107,7 +108,7 @@ def test_paths_show_the_field_and_every_uav(simulate_report: dict, tmp_path: Pat
     assert _distinct(rgb) > 200
     n = len(simulate_report["trajectory"][0])
     for uav in range(n):
-        assert _count(rgb, uav_colour(uav)) > 50, f"UAV {uav + 1}'s path is not drawn"
+        assert _count(rgb, uav_colour(uav)) > 50, f"UAV {uav}'s path is not drawn"
     reds = np.count_nonzero((rgb[..., 0] > 0.6) & (rgb[..., 2] < 0.45))
     blues = np.count_nonzero((rgb[..., 2] > 0.6) & (rgb[..., 0] < 0.45))
     assert reds > 500 and blues > 500, "hazards and opportunities should both show"

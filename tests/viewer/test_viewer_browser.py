@@ -179,12 +179,13 @@ def test_the_web_viewer_shows_the_recording(recording: Path, browser: Any, tmp_p
 
 def field_drawn(rgb: np.ndarray) -> str | None:
     """Why the screenshot does not show a coopsearch lattice map, or None if it does: the field's
-    opportunities (green) and hazards (red) each cover a part of the picture."""
+    opportunities (blue) and hazards (red) each cover a part of the picture (the UAVs' colours,
+    orange and purple among them, count as neither)."""
     r, g, b = (rgb[..., i].astype(np.int16) for i in range(3))
-    green = float(np.mean((g - r > 40) & (g - b > 30)))
-    red = float(np.mean((r - g > 60) & (r - b > 60)))
-    if green < 0.005 or red < 0.002:
-        return f"green {green:.2%} and red {red:.2%} of the pixels: no field drawn"
+    blue = float(np.mean((b - r > 60) & (b - g > 30) & (np.abs(r - g) < 80)))
+    red = float(np.mean((r - g > 50) & (r - b > 50) & (np.abs(g - b) < 40)))
+    if blue < 0.005 or red < 0.002:
+        return f"blue {blue:.2%} and red {red:.2%} of the pixels: no field drawn"
     return None
 
 
