@@ -4,4 +4,6 @@ import sys
 
 from .app import main
 
-sys.exit(main())
+# Guarded: a spawned child (the recorder) imports this module again as __mp_main__.
+if __name__ == "__main__":
+    sys.exit(main())

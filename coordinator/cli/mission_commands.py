@@ -102,9 +102,9 @@ def _run_mission(args: argparse.Namespace) -> int:
     target = record_target(args, "coopsearch-mission.rrd")
     recorder = None
     if target is not None:
-        from coordinator.recording.session import MissionRecording
+        from coordinator.recording.writer import MissionRecordingProcess
 
-        recorder = MissionRecording(target, args.algorithm)
+        recorder = MissionRecordingProcess(target, args.algorithm)
     stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
     try:

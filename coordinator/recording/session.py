@@ -27,10 +27,24 @@ if TYPE_CHECKING:
     from coordinator.central.plane import PlaneResult
     from coordinator.mission.stage_clock import StageRecord
     from coordinator.mission.team import AgentRecords, TeamSetup
+    from planners import LatticeSpec
     from planners.plane.world import PlaneWorld
-    from scenario import Scenario
+    from scenario import LatticeField, Scenario
 
-__all__ = ["MissionRecording", "SimulationRecording"]
+__all__ = ["MissionRecording", "SimulationRecording", "agent_records"]
+
+
+def agent_records(target: RecordTarget) -> AgentRecords | None:
+    """Where the agents record their own views (an empty directory made now), when asked to."""
+    from coordinator.mission.team import AgentRecords
+
+    if not target.agents:
+        return None
+    directory = target.agents_dir
+    directory.mkdir(parents=True, exist_ok=True)
+    for old in directory.glob("*.rrd"):
+        old.unlink()
+    return AgentRecords(str(directory), target.recording_id)
 
 
 class _Recording:
@@ -55,16 +69,7 @@ class MissionRecording(_Recording):
         self._plane: PlaneRecorder | None = None
 
     def agent_records(self) -> AgentRecords | None:
-        """Where the agents record their own views, when asked to."""
-        from coordinator.mission.team import AgentRecords
-
-        if not self.target.agents:
-            return None
-        directory = self.target.agents_dir
-        directory.mkdir(parents=True, exist_ok=True)
-        for old in directory.glob("*.rrd"):
-            old.unlink()
-        return AgentRecords(str(directory), self.target.recording_id)
+        return agent_records(self.target)
 
     def start(self, setup: TeamSetup) -> None:
         world = setup.world
@@ -99,9 +104,11 @@ class SimulationRecording(_Recording):
 
     def lattice(self, scenario: Scenario, algorithm: str) -> None:
         assert scenario.lattice is not None and scenario.team is not None
+        self.lattice_world(scenario.spec, scenario.lattice.field, scenario.team.positions, algorithm)
+
+    def lattice_world(self, spec: LatticeSpec, lattice_field: LatticeField, starts: Any, algorithm: str) -> None:
         self.stream = open_stream(self.target, blueprint(mission=False))
-        self._lattice = LatticeRecorder(self.stream, scenario.spec, scenario.lattice.field, scenario.team.positions,
-                                        algorithm)
+        self._lattice = LatticeRecorder(self.stream, spec, lattice_field, starts, algorithm)
 
     def stage(self, stage: PlannedStage) -> None:
         if self._lattice is not None:

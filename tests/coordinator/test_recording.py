@@ -16,6 +16,7 @@ from _rrd import read_recording
 
 from coordinator.mission.analysis import LinkState
 from coordinator.recording.lattice import fault_log_line
+from coordinator.recording.target import RecordTarget
 from coordinator.viewer.launch import NO_LIVE_VIEWER_MESSAGE
 from scenario import load_builtin_scenario
 
@@ -214,3 +215,27 @@ def test_the_recording_layout_names_the_builtin_world(tmp_path: Path) -> None:
     assert scenario.team is not None
     bp = blueprint(mission=True, agents=scenario.team.n_vehicles)
     assert bp is not None
+
+
+@pytest.mark.unit
+def test_a_recorder_that_fails_says_so_in_one_line(tmp_path: Path) -> None:
+    from coordinator.recording.stream import RecordingError
+    from coordinator.recording.writer import MissionRecordingProcess
+
+    recorder = MissionRecordingProcess(RecordTarget(tmp_path / "x.rrd", recording_id="t"), "optimal")
+    recorder.send("no_such_event")
+    with pytest.raises(RecordingError, match=r"cannot record to .*x\.rrd: AttributeError") as caught:
+        recorder.close()
+    assert "\n" not in str(caught.value)
+    recorder.close()  # idempotent
+
+
+@pytest.mark.unit
+def test_an_event_that_cannot_travel_fails_in_the_run(tmp_path: Path) -> None:
+    from coordinator.recording.writer import SimulationRecordingProcess
+
+    recorder = SimulationRecordingProcess(RecordTarget(tmp_path / "y.rrd", recording_id="t"))
+    with pytest.raises((TypeError, AttributeError)):
+        recorder.send("stage", lambda: None)
+    with pytest.raises(Exception, match="wrote no file"):
+        recorder.close()
