@@ -198,9 +198,10 @@ def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, lab
     stages = scenario.mission.stages  # type: ignore[union-attr]
     recording = None
     if record is not None:
-        from coordinator.recording.writer import SimulationRecordingProcess
+        # In this process: a simulation is over before a recorder process could have imported rerun.
+        from coordinator.recording.session import SimulationRecording
 
-        recording = SimulationRecordingProcess(record)
+        recording = SimulationRecording(record)
         recording.lattice(scenario, algorithm)
     # The bar goes to stderr and only on a terminal; --json output is never decorated.
     try:
@@ -230,9 +231,9 @@ def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
     world = load_plane_world(scenario)
     result = simulate_plane(world, args.algorithm)
     if target is not None:
-        from coordinator.recording.writer import SimulationRecordingProcess
+        from coordinator.recording.session import SimulationRecording
 
-        SimulationRecordingProcess(target).plane(world, result)
+        SimulationRecording(target).plane(world, result)
     if args.export_problem:
         write_problem(args.export_problem, result.world, result.candidates)
     print(output.dumps(result.to_json()) if args.json else format_plane(result))

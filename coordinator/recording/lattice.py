@@ -236,17 +236,18 @@ class LatticeRecorder:
         xs = self.trajectory[k]
         s.log(UAVS, rr.Points2D.from_fields(positions=lattice_points(xs, k, self.field.x_min)),
               rr.AnyValues(lateral=xs.astype(np.int64), row=np.full(self.n, k, dtype=np.int64)))
-        past = np.stack(self.trajectory[: k + 1])
-        rows = np.arange(k + 1)
-        s.log(TRAILS, rr.LineStrips2D.from_fields(
-            strips=[lattice_points(past[:, n], rows, self.field.x_min) for n in range(self.n)]))
+        s.log(TRAILS, rr.LineStrips2D.from_fields(strips=self._strips(np.stack(self.trajectory[: k + 1], axis=1), 0)))
 
     def _plans(self, entity: str, k: int, paths: np.ndarray) -> None:
         """Every UAV's plan over rows ``k+1 .. k+L`` from its position on row ``k``: strip ``n`` is UAV ``n``'s."""
         xs = np.concatenate([self.trajectory[k][:, None], paths], axis=1)
-        rows = np.arange(k, k + paths.shape[1] + 1)
-        strips = [lattice_points(xs[n], rows, self.field.x_min) for n in range(self.n)]
-        self.stream.log(entity, self._rr.LineStrips2D.from_fields(strips=strips))
+        self.stream.log(entity, self._rr.LineStrips2D.from_fields(strips=self._strips(xs, k)))
+
+    def _strips(self, xs: np.ndarray, first_row: int) -> np.ndarray:
+        """``(N, R)`` lateral positions on rows ``first_row …`` as ``(N, R, 2)`` points, one strip a UAV."""
+        x = np.asarray(xs, dtype=np.float64) - self.field.x_min + 0.5
+        rows = np.broadcast_to(first_row + 0.5 + np.arange(x.shape[1], dtype=np.float64), x.shape)
+        return np.stack([x, rows], axis=-1)
 
     def _column(self, entity: str, values: list[float]) -> None:
         """A whole per-stage series in one call (stages ``0 .. len(values) - 1``)."""

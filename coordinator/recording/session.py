@@ -27,9 +27,8 @@ if TYPE_CHECKING:
     from coordinator.central.plane import PlaneResult
     from coordinator.mission.stage_clock import StageRecord
     from coordinator.mission.team import AgentRecords, TeamSetup
-    from planners import LatticeSpec
     from planners.plane.world import PlaneWorld
-    from scenario import LatticeField, Scenario
+    from scenario import Scenario
 
 __all__ = ["MissionRecording", "SimulationRecording", "agent_records"]
 
@@ -104,11 +103,9 @@ class SimulationRecording(_Recording):
 
     def lattice(self, scenario: Scenario, algorithm: str) -> None:
         assert scenario.lattice is not None and scenario.team is not None
-        self.lattice_world(scenario.spec, scenario.lattice.field, scenario.team.positions, algorithm)
-
-    def lattice_world(self, spec: LatticeSpec, lattice_field: LatticeField, starts: Any, algorithm: str) -> None:
         self.stream = open_stream(self.target, blueprint(mission=False))
-        self._lattice = LatticeRecorder(self.stream, spec, lattice_field, starts, algorithm)
+        self._lattice = LatticeRecorder(self.stream, scenario.spec, scenario.lattice.field, scenario.team.positions,
+                                        algorithm)
 
     def stage(self, stage: PlannedStage) -> None:
         if self._lattice is not None:

@@ -1,4 +1,4 @@
-"""A run's recording written by a process of its own.
+"""A mission's recording written by a process of its own.
 
 The run hands each event (the setup, each finished stage, the report) to a spawned child, which
 imports rerun, logs and writes the file (and streams it to a live viewer). So the run pays
@@ -20,7 +20,7 @@ from typing import Any
 from .stream import RecordingError
 from .target import RecordTarget
 
-__all__ = ["RecordingProcess", "MissionRecordingProcess", "SimulationRecordingProcess"]
+__all__ = ["RecordingProcess", "MissionRecordingProcess"]
 
 #: How long the child may take, after the run, to finish the file (and merge the agents').
 CLOSE_TIMEOUT_S = 300.0
@@ -58,7 +58,7 @@ def _serve(kind: str, args: tuple[Any, ...], events: Any, answers: Any) -> None:
 
 
 class RecordingProcess:
-    """A recording of ``kind`` (``"mission"`` or ``"simulation"``) in a spawned child."""
+    """A recording of ``kind`` (``"mission"``; ``"simulation"`` for tests) in a spawned child."""
 
     def __init__(self, kind: str, target: RecordTarget, *args: Any) -> None:
         self.target = target
@@ -123,25 +123,4 @@ class MissionRecordingProcess(RecordingProcess):
 
     def finish(self, report: Any, setup: Any) -> None:
         self.send("finish", report, setup)
-        self.close()
-
-
-class SimulationRecordingProcess(RecordingProcess):
-    """:class:`~coordinator.recording.session.SimulationRecording` in a child."""
-
-    def __init__(self, target: RecordTarget) -> None:
-        super().__init__("simulation", target)
-
-    def lattice(self, scenario: Any, algorithm: str) -> None:
-        self.send("lattice_world", scenario.spec, scenario.lattice.field, scenario.team.positions, algorithm)
-
-    def stage(self, stage: Any) -> None:
-        self.send("stage", stage)
-
-    def lattice_done(self, result: Any) -> None:
-        self.send("lattice_done", result)
-        self.close()
-
-    def plane(self, world: Any, result: Any) -> None:
-        self.send("plane", world, result)
         self.close()

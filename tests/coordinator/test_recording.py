@@ -232,9 +232,9 @@ def test_a_recorder_that_fails_says_so_in_one_line(tmp_path: Path) -> None:
 
 @pytest.mark.unit
 def test_an_event_that_cannot_travel_fails_in_the_run(tmp_path: Path) -> None:
-    from coordinator.recording.writer import SimulationRecordingProcess
+    from coordinator.recording.writer import MissionRecordingProcess
 
-    recorder = SimulationRecordingProcess(RecordTarget(tmp_path / "y.rrd", recording_id="t"))
+    recorder = MissionRecordingProcess(RecordTarget(tmp_path / "y.rrd", recording_id="t"), "optimal")
     with pytest.raises((TypeError, AttributeError)):
         recorder.send("stage", lambda: None)
     with pytest.raises(Exception, match="wrote no file"):
