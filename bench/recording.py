@@ -6,10 +6,10 @@ the machine's drifts hit both alike. Per pair: the ratio of wall time and of CPU
 command and every process it started); reported: their geometric means, the goal (wall ≤ 1.10),
 and the recording's bytes per stage. ``--record-agents`` on processes is measured the same way.
 
-A whole command pays rerun's import once (about a second here), which no short run absorbs; so
-the second table splits it off: the import, timed in a fresh interpreter that has already
-imported what a run imports, and the recorder's own time in the run, per stage and against the
-run's wall time.
+A whole command pays rerun's import once (about half a second here), which no short run
+absorbs; so the second table splits it off: the import, timed in a fresh interpreter that has
+already imported what a run imports, and what recording costs the run's own thread (per stage,
+once, and waiting for the recorder at the end), against the run's wall time.
 """
 
 from __future__ import annotations
@@ -70,17 +70,24 @@ def _import_s() -> float:
 
 
 def _in_process(tmp: Path) -> dict[str, Any]:
-    """The recorder's own seconds inside one simulate and one in-memory mission (after the import)."""
+    """Where a recorded run's own time goes, after rerun's import.
+
+    ``simulate`` records in its own process: the stream's opening and closing (once), and each
+    stage's log calls. A mission hands its events to the recorder process: what the run pays is
+    putting them on the queue (each stage, and the setup and report once), and at the end the
+    wait for the recorder to finish the file.
+    """
     import rerun  # noqa: F401 - paid once, before the timings
 
     from coordinator.central.lattice import simulate
     from coordinator.mission import MemoryTeam, run_mission
-    from coordinator.recording.session import MissionRecording, SimulationRecording
+    from coordinator.recording.session import SimulationRecording
     from coordinator.recording.target import RecordTarget
+    from coordinator.recording.writer import MissionRecordingProcess
     from scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
-    spent = {"simulate": 0.0, "mission (memory)": 0.0}
+    spent: dict[str, float] = {}
 
     def timed(name: str, call: Any) -> Any:
         def wrapper(*args: Any) -> Any:
@@ -88,27 +95,37 @@ def _in_process(tmp: Path) -> dict[str, Any]:
             try:
                 return call(*args)
             finally:
-                spent[name] += time.perf_counter() - t0
+                spent[name] = spent.get(name, 0.0) + time.perf_counter() - t0
         return wrapper
 
     t0 = time.perf_counter()
-    simulate(scenario, "optimal")
+    result = simulate(scenario, "optimal")
     plain_sim = time.perf_counter() - t0
     rec = SimulationRecording(RecordTarget(tmp / "sim.rrd", recording_id="bench"))
-    timed("simulate", rec.lattice)(scenario, "optimal")
-    result = simulate(scenario, "optimal", on_stage=timed("simulate", rec.stage))
-    timed("simulate", rec.lattice_done)(result)
+    timed("simulate once", rec.lattice)(scenario, "optimal")
+    result = simulate(scenario, "optimal", on_stage=timed("simulate stages", rec.stage))
+    timed("simulate once", rec.lattice_done)(result)
 
     t0 = time.perf_counter()
     run_mission(scenario, "optimal", team=MemoryTeam(algorithm="optimal"))
     plain_mission = time.perf_counter() - t0
-    mrec = MissionRecording(RecordTarget(tmp / "mission.rrd", recording_id="bench"), "optimal")
-    for method in ("start", "stage", "finish", "close"):
-        setattr(mrec, method, timed("mission (memory)", getattr(mrec, method)))
+    mrec = MissionRecordingProcess(RecordTarget(tmp / "mission.rrd", recording_id="bench"), "optimal")
+    mrec.start = timed("mission once", mrec.start)  # type: ignore[method-assign]
+    mrec.stage = timed("mission stages", mrec.stage)  # type: ignore[method-assign]
+    mrec.send = timed("mission once", mrec.send)  # type: ignore[method-assign]  # the report, in finish
+    mrec.close = timed("mission wait", mrec.close)  # type: ignore[method-assign]
     run_mission(scenario, "optimal", team=MemoryTeam(algorithm="optimal"), recorder=mrec)
     stages = result.stages
-    return {name: {"recorder_s": s, "per_stage_ms": s / stages * 1e3,
-                   "of_run": s / (plain_sim if name == "simulate" else plain_mission)} for name, s in spent.items()}
+    # ``send`` also runs inside ``stage`` and ``start``: count it once.
+    once = spent.get("mission once", 0.0) - spent.get("mission stages", 0.0)
+    return {
+        "simulate": {"per_stage_ms": spent["simulate stages"] / stages * 1e3,
+                     "once_ms": spent["simulate once"] * 1e3, "wait_ms": 0.0,
+                     "of_run": (spent["simulate stages"] + spent["simulate once"]) / plain_sim},
+        "mission (memory)": {"per_stage_ms": spent["mission stages"] / stages * 1e3, "once_ms": once * 1e3,
+                             "wait_ms": spent["mission wait"] * 1e3,
+                             "of_run": (spent["mission stages"] + once) / plain_mission},
+    }
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -143,13 +160,13 @@ def render(result: dict[str, Any]) -> str:
         wall = sorted(c["wall_s"])[len(c["wall_s"]) // 2]
         rows.append([name, f"{wall:.2f}", f"{c['wall_ratio']:.3f}", f"{c['cpu_ratio']:.3f}",
                      "yes" if c["wall_ratio"] <= goal else "no", f"{c['bytes_per_stage'] / 1024:.1f}"])
-    inner = [[name, f"{c['per_stage_ms']:.2f}", f"{100 * c['of_run']:.1f} %", "yes" if c["of_run"] <= goal - 1 else "no"]
-             for name, c in result["in_process"].items()]
+    inner = [[name, f"{c['per_stage_ms']:.2f}", f"{c['once_ms']:.0f}", f"{c['wait_ms']:.0f}", f"{100 * c['of_run']:.1f} %",
+              "yes" if c["of_run"] <= goal - 1 else "no"] for name, c in result["in_process"].items()]
     return "\n".join([
         table(["command", "wall s (median, plain)", "wall ×", "CPU ×", f"≤ {goal:.2f}", "KiB per stage"], rows),
         f"({result['pairs']} interleaved pairs, geometric mean of the ratios)",
         "",
         f"rerun's import, once per command: {result['import_s']:.2f} s",
-        table(["run (in this process)", "recorder ms per stage", "of the run's wall", f"≤ {100 * (goal - 1):.0f} %"],
-              inner),
+        table(["the run's own thread", "ms per stage", "ms once", "ms waiting at the end", "of the run's wall",
+               f"≤ {100 * (goal - 1):.0f} %"], inner),
     ])
