@@ -99,6 +99,9 @@ def _run_mission(args: argparse.Namespace) -> int:
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
     team = mission_team(args)
+    if args.no_spawn and getattr(args, "record_agents", False):
+        raise ScenarioError("--record-agents: agents started by hand record with their own --record-dir and "
+                            "--recording-id", source="command line", key="--record-agents")
     target = record_target(args, "coopsearch-mission.rrd")
     recorder = None
     if target is not None:

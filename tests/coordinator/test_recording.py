@@ -163,6 +163,29 @@ def test_a_plane_simulation_recording_has_the_world_and_paths(capsys: pytest.Cap
     assert all(len(strip) > 2 for strip in row["LineStrips2D:strips"])
 
 
+@pytest.mark.memory
+def test_a_plane_mission_recording_has_the_committed_and_centralised_paths(capsys: pytest.CaptureFixture[str],
+                                                                           tmp_path: Path) -> None:
+    rrd = tmp_path / "plane-mission.rrd"
+    code, out, err = run(capsys, "mission", EXAMPLES / "plane.toml", "--runtime", "memory", "--record", rrd, "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    rec = read_recording(rrd)
+    assert rec.static("world/graph") and rec.static("world/targets")
+    (plans,) = rec.rows("world/plans")
+    (central,) = rec.rows("world/central")
+    assert list(plans["uav"]) == [n for n, c in enumerate(report["choices"]) if c is not None]
+    assert report["matches_centralised"]
+    assert plans["LineStrips2D:strips"] == central["LineStrips2D:strips"]
+
+
+@pytest.mark.unit
+def test_record_agents_needs_agents_this_command_starts(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, _, err = run(capsys, "mission", SCENARIO, "--no-spawn", "--connect", "tcp/127.0.0.1:1", "--record",
+                       tmp_path / "x.rrd", "--record-agents")
+    assert code == 2 and "--record-agents" in one_line_error(err)
+
+
 @pytest.mark.unit
 @pytest.mark.parametrize(("args", "needle"), [
     (("--record", "/nonexistent-dir/x.rrd"), "no directory"),
