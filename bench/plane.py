@@ -234,6 +234,7 @@ def run(quick: bool = False, *, figures: bool = True, out_dir: Path = RESULTS_DI
         "per_scenario": rows,
     }
     if figures:
+        out_dir.mkdir(parents=True, exist_ok=True)
         result["figures"] = _figures(out_dir)
     return result
 

@@ -34,6 +34,7 @@ from coordinator.recording.target import RecordTarget, add_record_arguments, rec
 from planners import ALGORITHMS, InfeasibleError
 from scenario import Scenario, load_builtin_scenario, load_scenario
 from scenario.errors import ScenarioError
+from scenario.outputs import check_writable
 from scenario.problems import load_problem, solve
 
 __all__ = [
@@ -243,6 +244,8 @@ def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
 
 def _run_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, stages=args.stages)
+    if args.figure:
+        check_writable(args.figure, "--figure")
     if scenario.world == "plane":
         return _simulate_plane(scenario, args)
     if args.export_problem:

@@ -15,6 +15,7 @@ from typing import Any
 from coordinator.cli.app import Command
 from coordinator.figures import FigureKind
 from scenario import ScenarioError
+from scenario.outputs import check_writable
 
 __all__ = ["COMMANDS", "write_figure"]
 
@@ -59,6 +60,7 @@ def _configure_figure(p: argparse.ArgumentParser) -> None:
 
 
 def _run_figure(args: argparse.Namespace) -> int:
+    check_writable(args.output, "-o")
     write_figure(_load(args.report), args.output, args.kind, source=args.report)
     return 0
 

@@ -16,6 +16,7 @@ from coordinator.mission.docker_engine import DEFAULT_IMAGE
 from coordinator.recording.target import add_record_arguments, record_target
 from netsim.messages import PROTOCOL_ALGORITHMS
 from scenario import ScenarioError, load_scenario
+from scenario.outputs import check_writable
 
 if TYPE_CHECKING:
     from coordinator.mission import Team
@@ -99,6 +100,9 @@ def _run_mission(args: argparse.Namespace) -> int:
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
     team = mission_team(args)
+    for flag, path in (("--report", args.report), ("--figure", args.figure)):
+        if path:
+            check_writable(path, flag)
     if args.no_spawn and getattr(args, "record_agents", False):
         raise ScenarioError("--record-agents: agents started by hand record with their own --record-dir and "
                             "--recording-id", source="command line", key="--record-agents")

@@ -95,7 +95,7 @@ def draw_plane(
         Chosen candidate index per UAV; None (or a negative entry) draws no chosen path
         for that UAV (Figure 3/4 style).
     path_png : str or Path
-        Output file; parent directories are created.
+        Output file (its directory must exist).
     title : str
         Figure title; the legend also gives the targets sensed and length per UAV.
     dpi : int

@@ -73,7 +73,7 @@ def new_figure(ncols: int, *, width: float, height: float) -> tuple[Figure, list
 
 
 def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
-    """Write ``fig`` as a PNG (parent directories created) and close it.
+    """Write ``fig`` as a PNG and close it.
 
     Raises
     ------
@@ -82,7 +82,6 @@ def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
     """
     out = Path(path)
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=dpi, bbox_inches="tight", format="png")
     except OSError as exc:
         raise ScenarioError(f"cannot write the figure: {exc.strerror or exc}", source=str(out), key=None) from exc

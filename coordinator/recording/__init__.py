@@ -8,6 +8,6 @@ logs), :mod:`~coordinator.recording.layout` (entity paths, colours, the blueprin
 (the agents' files into one recording). The layout is in ``docs/formats.md``.
 """
 
-from .target import RecordTarget, add_record_arguments, check_writable, record_target
+from .target import RecordTarget, add_record_arguments, record_target
 
-__all__ = ["RecordTarget", "add_record_arguments", "check_writable", "record_target"]
+__all__ = ["RecordTarget", "add_record_arguments", "record_target"]

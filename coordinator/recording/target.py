@@ -9,7 +9,6 @@ before anything flies.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import uuid
 from dataclasses import dataclass
@@ -17,8 +16,9 @@ from pathlib import Path
 
 from coordinator.viewer.launch import NO_LIVE_VIEWER_MESSAGE, live_sink_available
 from scenario import ScenarioError
+from scenario.outputs import check_writable
 
-__all__ = ["RecordTarget", "add_record_arguments", "record_target", "check_writable"]
+__all__ = ["RecordTarget", "add_record_arguments", "record_target"]
 
 
 @dataclass(frozen=True)
@@ -46,19 +46,6 @@ class RecordTarget:
     def agents_dir(self) -> Path:
         """Where agents write their own files before the merge."""
         return self.path.with_name(self.path.name + ".agents")
-
-
-def check_writable(path: str | os.PathLike[str], flag: str) -> Path:
-    """Refuse (exit 2) an output file that cannot be written, before the run."""
-    p = Path(path)
-    if p.is_dir():
-        raise ScenarioError(f"{p} is a directory, not a file", source="command line", key=flag)
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise ScenarioError(f"cannot write {p}: no directory {parent}", source="command line", key=flag)
-    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise ScenarioError(f"cannot write {p}: permission denied", source="command line", key=flag)
-    return p
 
 
 def add_record_arguments(p: argparse.ArgumentParser, *, agents: bool) -> None:

@@ -91,6 +91,7 @@ def _distinct(rgb: np.ndarray) -> int:
 
 
 def _drawn(report: dict[str, Any], tmp_path: Path, kind: FigureKind | None = None) -> np.ndarray:
+    tmp_path.mkdir(exist_ok=True)
     out = render(report, tmp_path / f"{kind or 'default'}.png", kind)
     return _pixels(out)
 
@@ -219,6 +220,9 @@ def test_an_unwritable_output_is_one_line_and_status_2(capsys: pytest.CaptureFix
     blocker = _write(tmp_path, "file", "")  # a file where a directory should be
     code, _, err = run(capsys, "figure", report, "-o", blocker / "fig.png")
     line = one_line_error(err)
-    assert code == 2 and line.startswith("coopsearch: error: ") and "cannot write the figure" in line, line
-    code, _, err = run(capsys, "simulate", SCENARIO, "--stages", 2, "--figure", blocker / "fig.png")
-    assert code == 2 and "cannot write the figure" in one_line_error(err)
+    assert code == 2 and line.startswith("coopsearch: error: ") and "no directory" in line, line
+    code, out, err = run(capsys, "simulate", SCENARIO, "--stages", 2, "--figure", blocker / "fig.png")
+    assert code == 2 and "no directory" in one_line_error(err)
+    assert not out, "refused before the run"
+    code, out, err = run(capsys, "mission", SCENARIO, "--runtime", "memory", "--report", tmp_path / "nowhere" / "r.json")
+    assert code == 2 and "no directory" in one_line_error(err) and not out

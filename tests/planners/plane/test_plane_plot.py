@@ -18,7 +18,7 @@ def test_plot_plane_writes_png(tmp_path):
     team = team_candidates(w)
     best = [int(np.argmax(vc.returns)) for vc in team]
     for name, choices in (("plan.png", best), ("cands.png", None)):
-        out = plot_plane(w, team, choices, tmp_path / "sub" / name, "seed 4")
+        out = plot_plane(w, team, choices, tmp_path / name, "seed 4")
         data = out.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
 
