@@ -27,6 +27,8 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="an existing Dask cluster's scheduler, e.g. tcp://HOST:8786")
     where.add_argument("--no-dask", action="store_true", help="run one mission after another in this process")
+    p.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="how long the scheduler may take to answer (default: %(default)s)")
     p.add_argument("--resume", action="store_true", help="go on with the sweep in DIR: skip the runs it finished")
     p.add_argument("--plot", metavar="FIG.png", help="also draw the sweep's figure (as sweep-plot does)")
     add_json_argument(p)
@@ -49,7 +51,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     experiment = load_experiment(args.experiment)
     specs = experiment.runs()
     out = Path(args.out)
-    engine = LoopEngine() if args.no_dask else DaskEngine(workers=args.workers, scheduler=args.scheduler)
+    engine = LoopEngine() if args.no_dask else DaskEngine(workers=args.workers, scheduler=args.scheduler,
+                                                             connect_timeout_s=args.scheduler_timeout)
     bar = Progress(len(specs), label="sweep", enabled=None if not args.json else False)
     started = time.monotonic()
     seen = 0
