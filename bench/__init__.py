@@ -24,6 +24,7 @@ BENCHMARKS: dict[str, str] = {
     "transport": "bench.transport",
     "containers": "bench.containers",
     "recording": "bench.recording",
+    "sweep": "bench.sweep",
 }
 
 
