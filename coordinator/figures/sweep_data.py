@@ -219,11 +219,12 @@ def t_interval(values: Sequence[float]) -> Estimate:
     mean = math.fsum(values) / n
     if n == 1:
         return Estimate(mean, None, 1)
-    # scipy only now: the colour palette imports this module into processes that never draw.
-    from scipy.stats import t
+    # stdtrit is the quantile scipy.stats.t.ppf returns, at a third of its import time; imported
+    # only now, as the colour palette imports this module into processes that never draw.
+    from scipy.special import stdtrit
 
     sd = math.sqrt(math.fsum((v - mean) ** 2 for v in values) / (n - 1))
-    return Estimate(mean, float(t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * sd / math.sqrt(n), n)
+    return Estimate(mean, float(stdtrit(n - 1, 0.5 + CONFIDENCE / 2)) * sd / math.sqrt(n), n)
 
 
 @dataclass(frozen=True)
