@@ -1,4 +1,4 @@
-"""Paper-style figures of ``simulate`` and ``mission`` reports (matplotlib, headless).
+"""Paper-style figures of ``simulate`` and ``mission`` reports, and of sweeps (matplotlib, headless).
 
 :mod:`coordinator.figures.report_data`
     What each figure needs, read and checked from a report's JSON (no matplotlib).
@@ -12,6 +12,10 @@
     ``plane`` (Figures 3-5, 9).
 :mod:`coordinator.figures.renderer`
     :func:`render`: a report to the PNG of one kind.
+:mod:`coordinator.figures.sweep_data`
+    The statistics of a sweep's table of runs (no matplotlib).
+:mod:`coordinator.figures.sweep`
+    :func:`~coordinator.figures.sweep.plot_sweep`: a sweep's table of runs to one PNG of panels.
 
 Importing this package loads no matplotlib; :func:`render` does, on first use.
 """

@@ -27,7 +27,7 @@ from .palette import MARK_COLOUR, UAV_COLOURS, uav_colour  # noqa: E402
 from .report_data import Flight, LatticeWorld  # noqa: E402
 
 __all__ = ["UAV_COLOURS", "MARK_COLOUR", "MARK_ALPHA", "FIELD_CMAP", "uav_colour", "outline", "draw_field", "draw_flight",
-           "new_figure", "save"]
+           "new_figure", "new_grid", "save"]
 
 #: Bands of diverging stages are MARK_COLOUR at this opacity.
 MARK_ALPHA = 0.35
@@ -70,6 +70,16 @@ def new_figure(ncols: int, *, width: float, height: float) -> tuple[Figure, list
     """A figure of ``ncols`` panels side by side."""
     fig, axes = plt.subplots(1, ncols, figsize=(width, height), squeeze=False)
     return fig, list(axes[0])
+
+
+def new_grid(n: int, ncols: int, *, width: float, height: float) -> tuple[Figure, list[Axes]]:
+    """A figure of ``n`` panels in rows of ``ncols`` (``width`` x ``height`` inches each); spare cells hidden."""
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows), squeeze=False)
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
 
 
 def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:

@@ -223,3 +223,71 @@ def test_the_statistics_load_no_plotting() -> None:
     imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert not any(name.split(".")[0] == "matplotlib" for name in imported), imported
+
+
+# -- the figure ----------------------------------------------------------------------------------
+
+def _pixels(path: Path) -> Any:
+    from matplotlib.image import imread
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    return imread(path)[..., :3]
+
+
+def _count(rgb: Any, colour: str, tol: float = 0.02) -> int:
+    """Pixels of ``colour`` within ``tol`` per channel."""
+    import numpy as np
+    from matplotlib.colors import to_rgb
+
+    return int(np.count_nonzero(np.all(np.abs(rgb - np.array(to_rgb(colour))) <= tol, axis=-1)))
+
+
+def test_the_figure_has_a_panel_per_varying_axis_and_every_algorithm_in_its_colour(tmp_path: Path) -> None:
+    import numpy as np
+
+    from coordinator.figures.palette import ALGORITHM_COLOURS
+    from coordinator.figures.sweep import plot_sweep
+
+    rows = [row(algorithm=a, loss=loss, n_vehicles=n, seed=s, return_ratio=0.9 - loss + s / 20 - i / 10,
+                messages_per_stage=float(n * (n - 1) * (i + 1)), latency_median_s=(n + i) / 1000,
+                violations=i + s, vehicle_stages=n * 10)
+            for i, a in enumerate(Algorithm) for loss in (0.0, 0.1, 0.3) for n in (3, 5) for s in (0, 1)]
+    rows.append(row(loss=0.1, error="timed out", return_ratio=None))
+    out = plot_sweep(rows, tmp_path / "sweep.png", title="a sweep")
+    assert out == tmp_path / "sweep.png"
+    rgb = _pixels(out)
+    # 2 ratio panels + 3 in rows of 3: wider than tall, two rows of panels
+    assert rgb.shape[1] > 1200 and 700 < rgb.shape[0] < rgb.shape[1], rgb.shape
+    channels = (rgb * 255).round().astype(np.uint32)
+    distinct = np.unique(channels[..., 0] << 16 | channels[..., 1] << 8 | channels[..., 2])
+    assert distinct.size > 200, distinct.size
+    for algorithm, colour in ALGORITHM_COLOURS.items():
+        assert _count(rgb, colour) > 500, algorithm
+    assert _count(rgb, "#ff00ff") == 0  # the check sees a colour that is not drawn
+
+
+def test_a_figure_of_one_algorithm_shows_only_its_colour(tmp_path: Path) -> None:
+    from coordinator.figures.palette import ALGORITHM_COLOURS
+    from coordinator.figures.sweep import plot_sweep
+
+    rows = [row(algorithm="best-paths", stages=k, seed=s, return_ratio=0.8 + s / 10) for k in (10, 20) for s in (0, 1)]
+    rgb = _pixels(plot_sweep(rows, tmp_path / "one.png"))
+    assert _count(rgb, ALGORITHM_COLOURS[Algorithm.BEST_PATHS]) > 500
+    assert _count(rgb, ALGORITHM_COLOURS[Algorithm.OPTIMAL]) == 0
+    assert _count(rgb, ALGORITHM_COLOURS[Algorithm.BEST_LEADER]) == 0
+
+
+def test_every_algorithm_has_its_own_colour() -> None:
+    from coordinator.figures.palette import ALGORITHM_COLOURS
+
+    assert set(ALGORITHM_COLOURS) == set(Algorithm)
+    assert len(set(ALGORITHM_COLOURS.values())) == len(Algorithm)
+
+
+def test_a_bad_table_draws_nothing(tmp_path: Path) -> None:
+    from coordinator.figures.sweep import plot_sweep
+
+    with pytest.raises(ScenarioError, match="nothing varies"):
+        plot_sweep([row(), row(seed=1)], tmp_path / "none.png", source="runs.parquet")
+    assert not (tmp_path / "none.png").exists()
+
