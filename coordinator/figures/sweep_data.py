@@ -323,7 +323,9 @@ def _join(words: Sequence[str]) -> str:
 def _pooled(axis: Axis, varying: Sequence[Axis], runs: Sequence[_Run]) -> str:
     """What each mean against ``axis`` is taken over, e.g. ``"mean over seeds and loss"``."""
     over = ["seeds"] if len({r.seed for r in runs}) > 1 else []
-    over += [a.value for a in varying if a is not axis]
+    others = [a.value for a in varying if a is not axis]
+    # Named while they fit a panel's title, counted beyond.
+    over += others if len(others) <= 2 else [f"the {len(others)} other axes"]
     if len({r.runtime for r in runs}) > 1:
         over.append("runtime")
     return "mean over " + (_join(over) if over else "repeated runs")

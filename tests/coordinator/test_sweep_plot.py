@@ -116,6 +116,14 @@ def test_without_n_varying_the_scale_panels_are_against_the_first_varying_axis()
     assert stats.messages.pooled == "mean over stages"
 
 
+def test_beyond_two_other_axes_the_pooling_is_counted() -> None:
+    rows = [row(loss=x, lookahead=h, stages=k, runtime=rt) for x in (0.0, 0.1) for h in (2, 3) for k in (5, 6)
+            for rt in ("memory", "processes")]
+    assert sweep_statistics(rows).ratio[0].pooled == "mean over lookahead, stages and runtime"
+    rows = [{**r, "seed": s, "crash_rate": c} for r in rows for s in (0, 1) for c in (0.0, 0.01)]
+    assert sweep_statistics(rows).ratio[0].pooled == "mean over seeds, the 3 other axes and runtime"
+
+
 def test_violations_per_ten_thousand_vehicle_stages() -> None:
     rows = [row(loss=0.0, violations=1, vehicle_stages=1000), row(loss=0.1, violations=2, vehicle_stages=2000),
             row(algorithm="best-paths", loss=0.1, violations=0, vehicle_stages=500)]
