@@ -81,6 +81,12 @@ def test_each_row_equals_the_mission_flown_alone(smallest: Path, tmp_path: Path,
         assert row["bytes"] == alone["messages"]["totals"]["bytes"]
     assert any(r["messages_dropped"] for r in rows if r["loss"] > 0)
     assert not any(r["messages_dropped"] for r in rows if r["loss"] == 0)
+    # The table's figure, from the command line.
+    code, _, err = run(capsys, "sweep-plot", tmp_path / "out", "-o", tmp_path / "sweep.png")
+    assert code == 0, err
+    assert (tmp_path / "sweep.png").stat().st_size > 20_000
+    code, _, err = run(capsys, "sweep-plot", tmp_path, "-o", tmp_path / "none.png")
+    assert code == 2 and "no sweep table" in one_line_error(err)
 
 
 class _Interrupted(LoopEngine):
