@@ -89,8 +89,10 @@ class DaskEngine:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise SweepError(f"cannot reach the Dask scheduler {self.scheduler}: "
                                  f"{' '.join(str(exc).split()) or type(exc).__name__}") from exc
+        # Workers log nothing a user needs (a run's failure is its row); their shutdown chatter
+        # (heartbeats to a scheduler already gone) is not shown.
         cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
         return Client(cluster, set_as_default=False), cluster
 
     def run(self, specs: Sequence[RunSpec], on_row: Callable[[Row], None]) -> None:
