@@ -28,9 +28,11 @@ KEY = "5f" * 32
 #: the message counts: an acknowledgement goes on its own only where the answer that implies it is
 #: slow, and a message is sent again where its acknowledgement is slow, both as the scheduler has it.
 COMPARED = ("trajectory", "choices", "matches_centralised")
-#: A mission counted on top of the one before would send twice as much as a fresh one; a few
-#: retransmissions on a loaded machine add a few per cent.
-SAME_TRAFFIC = 1.25
+#: A mission counted on top of the one before sends at least twice what a fresh one does. The
+#: timing-dependent part (retransmissions, acknowledgements sent on their own) is a few messages
+#: on a loaded machine: a few per cent of a lattice mission, but a third of the plane's one-stage
+#: mission of about ten. The bound lies between the two.
+SAME_TRAFFIC = 1.75
 
 
 def _coopsearch(*args: str) -> subprocess.Popen[str]:
