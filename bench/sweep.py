@@ -24,7 +24,7 @@ GOAL_RUNS, GOAL_S, GOAL_OVERHEAD = 1000, 300.0, 1.10
 
 
 def _experiment(directory: Path, runs: int) -> Path:
-    seeds = runs // (3 * 2)
+    seeds = -(-runs // (3 * 2))  # enough seeds; the first ``runs`` runs are flown
     path = directory / "bench.toml"
     path.write_text('[generator]\nn_vehicles = 7\nlookahead = 3\nstages = 20\nfield_seed = 2003\n'
                     f'[axes]\nalgorithm = ["optimal", "best-leader", "best-paths"]\nloss = [0.0, 0.2]\n'
@@ -38,8 +38,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     runs = 60 if quick else GOAL_RUNS
     out: dict[str, Any] = {"runs": runs, "goal_s": GOAL_S, "goal_overhead": GOAL_OVERHEAD, "engines": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        specs = load_experiment(_experiment(Path(tmp), runs)).runs()
-        assert len(specs) == runs
+        specs = load_experiment(_experiment(Path(tmp), runs)).runs()[:runs]
         for name, engine in (("loop", LoopEngine()), ("dask, 1 worker", DaskEngine(workers=1)),
                              ("dask, 2 workers", DaskEngine(workers=2))):
             t0 = time.perf_counter()
