@@ -29,11 +29,28 @@ def _leftovers(client: Any, mission: str) -> list[str]:
 
 
 @pytest.mark.parametrize("algorithm", PROTOCOL_ALGORITHMS)
-def test_a_container_mission_flies_as_the_process_runtime_and_the_centralised_plan(docker_image: Any,
-                                                                                    algorithm: str) -> None:
+def test_a_container_mission_flies_as_the_process_runtime_and_the_centralised_plan(docker_image: Any, algorithm: str,
+                                                                                    tmp_path: Path) -> None:
+    from _rrd import read_recording
+
+    from coordinator.recording.session import MissionRecording
+    from coordinator.recording.target import RecordTarget
+
     scenario = load_scenario(SCENARIO)
     assert team_world(scenario).n_vehicles == 4
-    in_containers = run_mission(scenario, algorithm, team=DockerTeam(image=TEST_IMAGE), seed=3, stages=STAGES).to_json()
+    # One of the flights is recorded, the agents' own views too (written through a writable mount).
+    rrd = tmp_path / "containers.rrd"
+    recorder = MissionRecording(RecordTarget(rrd, agents=True, recording_id="containers-test"), algorithm) \
+        if algorithm == "optimal" else None
+    in_containers = run_mission(scenario, algorithm, team=DockerTeam(image=TEST_IMAGE), seed=3, stages=STAGES,
+                                recorder=recorder).to_json()
+    if recorder is not None:
+        rec = read_recording(rrd)
+        assert [r.recording_id for r in rec.recordings] == ["containers-test"]
+        lateral = rec.by_stage("world/uavs", "lateral")
+        assert [list(lateral[k]) for k in range(STAGES + 1)] == in_containers["trajectory"]
+        for n in range(4):
+            assert [r["stage"] for r in rec.rows(f"agents/{n}/position")] == list(range(STAGES)), n
     as_processes = run_mission(scenario, algorithm, team=SpawnedTeam(), seed=3, stages=STAGES).to_json()
     assert in_containers["processes"]["runtime"] == "docker"
     assert in_containers["matches_centralised"], in_containers["first_divergence"]
@@ -198,21 +215,3 @@ def test_a_live_crash_kills_the_container_and_a_new_one_rejoins(docker_image: An
     assert report["violations"] == []
     assert _leftovers(docker_image, "livecrash") == []
 
-
-def test_a_container_missions_recording_holds_every_agents_view(docker_image: Any, tmp_path: Path) -> None:
-    from _rrd import read_recording
-
-    from coordinator.recording.session import MissionRecording
-    from coordinator.recording.target import RecordTarget
-
-    rrd = tmp_path / "containers.rrd"
-    recorder = MissionRecording(RecordTarget(rrd, agents=True, recording_id="containers-test"), "optimal")
-    report = run_mission(load_scenario(SCENARIO), "optimal", team=DockerTeam(image=TEST_IMAGE), stages=4,
-                         recorder=recorder).to_json()
-    rec = read_recording(rrd)
-    assert [r.recording_id for r in rec.recordings] == ["containers-test"]
-    lateral = rec.by_stage("world/uavs", "lateral")
-    assert [list(lateral[k]) for k in range(5)] == report["trajectory"]
-    for n in range(4):
-        assert [r["stage"] for r in rec.rows(f"agents/{n}/position")] == list(range(4)), n
-    assert _leftovers(docker_image, report["mission"]) == []

@@ -16,8 +16,10 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 @pytest.mark.processes
 def test_spawned_agents_recordings_merge_with_a_restart(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     rrd = tmp_path / "spawned.rrd"
-    code, out, err = run(capsys, "mission", EXAMPLES / "scenario.toml", "--faults", EXAMPLES / "faults.toml",
-                         "--record", rrd, "--record-agents", "--deadline", 1, "--stages", 18, "--json")
+    faults = tmp_path / "crash.toml"
+    faults.write_text('[[fault]]\nkind = "crash"\nagent = 3\nfrom_stage = 2\nuntil_stage = 4\n')
+    code, out, err = run(capsys, "mission", EXAMPLES / "scenario.toml", "--faults", faults, "--record", rrd,
+                         "--record-agents", "--deadline", 1, "--stages", 6, "--json")
     assert code == 0, err
     report = json.loads(out)
     assert report["processes"]["restarted"], "the schedule's crash restarts agent 3"

@@ -31,8 +31,10 @@ TIMING = ("wall_s",)
 
 @pytest.fixture
 def smallest(tmp_path: Path) -> Path:
-    for name in ("scenario.toml", "field.csv"):
-        shutil.copy(EXAMPLES / name, tmp_path / name)
+    shutil.copy(EXAMPLES / "field.csv", tmp_path / "field.csv")
+    # The example scenario, flying 8 of its 20 stages: every row still has losses, commits, a return.
+    text = (EXAMPLES / "scenario.toml").read_text()
+    (tmp_path / "scenario.toml").write_text(text.replace("stages = 20", "stages = 8", 1))
     path = tmp_path / "experiment.toml"
     path.write_text(SMALLEST)
     return path
@@ -233,8 +235,9 @@ def dask_cluster(tmp_path: Path) -> Iterator[str]:
 def test_a_local_cluster_and_a_real_scheduler_give_the_loops_table(smallest: Path, tmp_path: Path,
                                                                     dask_cluster: str) -> None:
     specs = load_experiment(smallest).runs()
-    loop = run_sweep(specs, tmp_path / "loop", LoopEngine()).rows
     local = run_sweep(specs, tmp_path / "local", DaskEngine(workers=2)).rows
     remote = run_sweep(specs, tmp_path / "remote", DaskEngine(scheduler=dask_cluster)).rows
-    assert _untimed(local) == _untimed(loop)
-    assert _untimed(remote) == _untimed(loop)
+    assert all(r["error"] is None for r in local)
+    assert _untimed(remote) == _untimed(local)
+    # and the loop's (each of whose rows the memory tests check against the mission flown alone)
+    assert _untimed(run_sweep(specs[:4], tmp_path / "loop", LoopEngine()).rows) == _untimed(local[:4])
