@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-from enum import StrEnum
 from typing import TYPE_CHECKING
 
 from coordinator.cli.app import Command, add_figure_argument, add_json_argument, positive_int
 from coordinator.errors import CoordinatorError
 from coordinator.mission.docker_engine import DEFAULT_IMAGE
+from coordinator.mission.team import Runtime
 from coordinator.recording.target import add_record_arguments, record_target
 from netsim.messages import PROTOCOL_ALGORITHMS
 from scenario import ScenarioError, load_scenario
@@ -53,14 +53,6 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
 def _positive(name: str, value: float | None) -> None:
     if value is not None and not value > 0:
         raise ScenarioError(f"must be a positive number of seconds, got {value}", source="command line", key=name)
-
-
-class Runtime(StrEnum):
-    """Where ``mission`` runs the netsim and the agents."""
-
-    PROCESS = "process"
-    DOCKER = "docker"
-    MEMORY = "memory"
 
 
 def mission_team(args: argparse.Namespace) -> Team:

@@ -21,11 +21,12 @@ import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from coordinator.mission.team import Runtime
 
 __all__ = ["Runtime", "RunSpec", "fly_run", "AXIS_COLUMNS", "OUTCOME_COLUMNS", "ROW_COLUMNS", "CRASH_STAGES"]
 
@@ -33,14 +34,6 @@ __all__ = ["Runtime", "RunSpec", "fly_run", "AXIS_COLUMNS", "OUTCOME_COLUMNS", "
 CRASH_STAGES = 2
 #: Salt of the fault draws, so they never repeat the link model's draws of the same seed.
 _FAULT_STREAM = 0x5EED
-
-
-class Runtime(StrEnum):
-    """Where a run's netsim and agents run (the ``mission --runtime`` choices)."""
-
-    MEMORY = "memory"
-    PROCESS = "process"
-    DOCKER = "docker"
 
 
 #: A row's axis columns (every row has them all, varied or not).

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Protocol
 
 from netsim.faults import FaultSchedule
@@ -38,7 +39,17 @@ from scenario.world import TeamWorld
 if TYPE_CHECKING:
     from .stage_clock import StageClock
 
-__all__ = ["AgentRecords", "TeamSetup", "Team"]
+__all__ = ["AgentRecords", "Runtime", "TeamSetup", "Team"]
+
+
+class Runtime(StrEnum):
+    """Where a team's netsim and agents run: one OS process each, one Docker container each, or
+    in the coordinator's process on the in-memory network (``mission --runtime``, a sweep's
+    ``runtime`` axis)."""
+
+    PROCESS = "process"
+    DOCKER = "docker"
+    MEMORY = "memory"
 
 
 @dataclass(frozen=True)
