@@ -27,11 +27,11 @@ CLOSE_TIMEOUT_S = 300.0
 _CLOSE = "close"
 
 
-def _serve(kind: str, args: tuple[Any, ...], events: Any, answers: Any) -> None:
+def _serve(args: tuple[Any, ...], events: Any, answers: Any) -> None:
     """The child: build the recording, apply every event, close, answer."""
     from coordinator.errors import CoordinatorError
 
-    from .session import MissionRecording, SimulationRecording
+    from .session import MissionRecording
 
     def why(exc: Exception) -> str:
         text = " ".join(str(exc).split())
@@ -40,7 +40,7 @@ def _serve(kind: str, args: tuple[Any, ...], events: Any, answers: Any) -> None:
     recording: Any = None
     error: str | None = None
     try:
-        recording = (MissionRecording if kind == "mission" else SimulationRecording)(*args)
+        recording = MissionRecording(*args)
         while True:
             method, payload = events.get()
             if method == _CLOSE:
@@ -58,14 +58,14 @@ def _serve(kind: str, args: tuple[Any, ...], events: Any, answers: Any) -> None:
 
 
 class RecordingProcess:
-    """A recording of ``kind`` (``"mission"``; ``"simulation"`` for tests) in a spawned child."""
+    """A mission's recording in a spawned child."""
 
-    def __init__(self, kind: str, target: RecordTarget, *args: Any) -> None:
+    def __init__(self, target: RecordTarget, *args: Any) -> None:
         self.target = target
         context = mp.get_context("spawn")  # never fork: the run may hold Zenoh sessions
         self._events = context.Queue()
         self._answers = context.Queue()
-        self._child = context.Process(target=_serve, args=(kind, (target, *args), self._events, self._answers),
+        self._child = context.Process(target=_serve, args=((target, *args), self._events, self._answers),
                                       name="coopsearch-recorder", daemon=True)
         self._child.start()
         self._closed = False
@@ -108,7 +108,7 @@ class MissionRecordingProcess(RecordingProcess):
     :class:`~coordinator.mission.run.MissionRecorder`."""
 
     def __init__(self, target: RecordTarget, algorithm: str) -> None:
-        super().__init__("mission", target, algorithm)
+        super().__init__(target, algorithm)
 
     def agent_records(self) -> Any:
         from .session import agent_records
