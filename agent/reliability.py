@@ -133,6 +133,8 @@ class Reliability:
         out: list[Send] = []
         for p in (self.outbox or {}).values():
             if p.next_at <= now:
+                # Each transmission is a new copy: the netsim routes a (seq, copy) once.
+                p.send = Send(p.send.recipient, p.send.message.retransmission())
                 out.append(p.send)
                 p.next_at = now + self.retransmit_s
                 self.counters["retransmit"] += 1

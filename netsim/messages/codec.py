@@ -1,6 +1,6 @@
 """The codec: messages to wire bytes and back, and an envelope read without the body.
 
-On the wire a message is the nine-item envelope of :mod:`~netsim.messages.framing`, its
+On the wire a message is the ten-item envelope of :mod:`~netsim.messages.framing`, its
 ``body`` a map ``field name -> value`` holding exactly the kind's fields, each in its spec's
 wire form (:mod:`~netsim.messages.schema`), and its ``mac`` nil or the HMAC of
 :mod:`~netsim.messages.mac`. :func:`decode` only ever returns a valid message or raises
@@ -34,7 +34,7 @@ def encode(msg: Message, key: bytes | None = None) -> bytes:
     body = {name: s.to_wire(getattr(msg, name)) for name, s in msg._BODY}
     data = msgpack.packb(
         [WIRE_VERSION, msg.KIND, msg.mission, msg.sender, msg.recipient, msg.stage, msg.seq,
-         body, None],
+         msg.copy, body, None],
         use_bin_type=True,
     )
     if len(data) + (MAC_OVERHEAD if key is not None else 0) > MAX_MESSAGE_BYTES:
@@ -66,7 +66,7 @@ def _header_from(items: list[Any]) -> Header:
     mac = items[MAC_ITEM]
     if mac is not None and not (type(mac) is bytes and len(mac) == MAC_BYTES):
         raise MessageError("mac: expected nil or 32 bytes", "malformed")
-    return Header(version, kind, mission, items[3], items[4], items[5], items[6], mac)
+    return Header(version, kind, mission, items[3], items[4], items[5], items[6], items[7], mac)
 
 
 def decode(data: bytes, key: bytes | None = None) -> Message:
@@ -104,7 +104,7 @@ def decode(data: bytes, key: bytes | None = None) -> Message:
                            f"are not {sorted(names)}", "malformed")
     # from_wire validates each value as construction would (the header: _header_from).
     values = {"mission": header.mission, "sender": header.sender, "recipient": header.recipient,
-              "stage": header.stage, "seq": header.seq}
+              "stage": header.stage, "seq": header.seq, "copy": header.copy}
     values.update((name, s.from_wire(body[name], name)) for name, s in cls._BODY)
     try:
         return cls._from_checked(values)

@@ -1,8 +1,8 @@
 """The outer layer of every wire message: its size cap and hostile-input-safe unpacking.
 
-A message is one msgpack array of nine items::
+A message is one msgpack array of ten items::
 
-    [version, kind, mission, sender, recipient, stage, seq, body, mac]
+    [version, kind, mission, sender, recipient, stage, seq, copy, body, mac]
 
 Both the codec (:mod:`~netsim.messages.codec`) and the MAC (:mod:`~netsim.messages.mac`)
 take encodings apart, so the unpacking is here, below both.
@@ -19,8 +19,8 @@ from ..errors import MessageError
 __all__ = ["MAX_MESSAGE_BYTES", "ITEMS", "BODY_ITEM", "MAC_ITEM", "check_size", "unpack"]
 
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
-ITEMS = 9  # of the envelope array
-BODY_ITEM, MAC_ITEM = 7, 8  # positions of the body and the mac in it
+ITEMS = 10  # of the envelope array
+BODY_ITEM, MAC_ITEM = 8, 9  # positions of the body and the mac in it
 
 # Bounded allocations for hostile input: every container and string in a valid message is small;
 # only bin (array data) may be large, and the whole message is capped anyway.

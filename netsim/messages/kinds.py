@@ -57,7 +57,7 @@ __all__ = [
     "FaultCommand",
 ]
 
-WIRE_VERSION = 6
+WIRE_VERSION = 7
 MAX_AGENT = 4095
 
 # Addresses besides agent indices (>= 0).
@@ -65,7 +65,7 @@ COORDINATOR = -1
 NETSIM = -2
 BROADCAST = -3
 
-HEADER_FIELDS = ("mission", "sender", "recipient", "stage", "seq")
+HEADER_FIELDS = ("mission", "sender", "recipient", "stage", "seq", "copy")
 
 
 class Header(NamedTuple):
@@ -83,6 +83,7 @@ class Header(NamedTuple):
     recipient: int
     stage: int
     seq: int
+    copy: int
     mac: bytes | None = None
 
 
@@ -91,6 +92,7 @@ HEADER_SPECS: dict[str, Spec] = {
     "recipient": Int(lo=BROADCAST, hi=MAX_AGENT),
     "stage": Int(lo=0, hi=MAX_SEQ),
     "seq": Int(lo=0, hi=MAX_SEQ),
+    "copy": Int(lo=0, hi=MAX_SEQ),
 }
 
 
@@ -118,6 +120,10 @@ class Message:
         Stage the message belongs to (>= 0).
     seq : int
         Sender's sequence number (>= 0); with (sender, stage) it identifies duplicates.
+    copy : int
+        Which transmission of the message this is: 0 the first, k its k-th retransmission.
+        With (sender, stage, seq) it identifies one transmission, which the netsim routes
+        once (a second one is a replay).
     """
 
     KIND: ClassVar[str] = ""
@@ -128,6 +134,7 @@ class Message:
     recipient: int = BROADCAST
     stage: int = 0
     seq: int = 0
+    copy: int = 0
 
     def __post_init__(self) -> None:
         if not self.KIND or MESSAGE_KINDS.get(self.KIND) is not type(self):
@@ -167,7 +174,14 @@ class Message:
     def header(self) -> Header:
         """The envelope of this message (``mac`` is None: signing is a property of bytes)."""
         return Header(WIRE_VERSION, self.KIND, self.mission, self.sender, self.recipient,
-                      self.stage, self.seq)
+                      self.stage, self.seq, self.copy)
+
+    def retransmission(self) -> Message:
+        """This message as its next transmission (``copy`` one higher), fields unchanged."""
+        out = object.__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        object.__setattr__(out, "copy", self.copy + 1)
+        return out
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):

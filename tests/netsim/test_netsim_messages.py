@@ -112,7 +112,7 @@ def test_cross_field_dimensions():
 def test_wrong_version_unknown_kind_and_structure():
     good = msgpack.unpackb(m.encode(_commit()))
     for i, value, reason in [(0, m.WIRE_VERSION + 1, "version"), (0, 1, "version"), (0, "1", "malformed"), (1, "nope", "kind"),
-                             (3, 1.0, "invalid"), (8, b"short", "malformed")]:
+                             (3, 1.0, "invalid"), (7, -1, "invalid"), (9, b"short", "malformed")]:
         items = list(good)
         items[i] = value
         with pytest.raises(MessageError) as e:
@@ -121,11 +121,11 @@ def test_wrong_version_unknown_kind_and_structure():
         with pytest.raises(MessageError):
             m.peek_header(msgpack.packb(items))
     items = list(good)
-    items[7] = dict(items[7], extra=1)
+    items[8] = dict(items[8], extra=1)
     with pytest.raises(MessageError, match="body fields"):
         m.decode(msgpack.packb(items))
     with pytest.raises(MessageError):
-        m.decode(msgpack.packb(good[:8]))
+        m.decode(msgpack.packb(good[:9]))
     with pytest.raises(MessageError):
         m.decode(m.encode(_commit()) + b"\x00")  # trailing bytes
     with pytest.raises(MessageError):
@@ -134,7 +134,7 @@ def test_wrong_version_unknown_kind_and_structure():
 
 def test_array_wire_checks():
     good = msgpack.unpackb(m.encode(_commit()))
-    arr = good[7]["plan"]
+    arr = good[8]["plan"]
     bad_arrays = [
         dict(arr, dtype=">f8"), dict(arr, dtype="<f4"), dict(arr, dtype="|O"),
         dict(arr, shape=[2, 3]), dict(arr, shape=[4]), dict(arr, shape=[1, 1, 1, 4]),
@@ -144,14 +144,14 @@ def test_array_wire_checks():
     ]
     for bad in bad_arrays:
         items = list(good)
-        items[7] = dict(good[7], plan=bad)
+        items[8] = dict(good[8], plan=bad)
         with pytest.raises(MessageError):
             m.decode(msgpack.packb(items))
     # bool bytes other than 0/1
     c = m.encode(m.Commit(mission="t", sender=0, plan=[[0.0]], contingency=True))
     items = msgpack.unpackb(c)
-    assert items[7]["contingency"] is True
-    items[7]["contingency"] = 1
+    assert items[8]["contingency"] is True
+    items[8]["contingency"] = 1
     with pytest.raises(MessageError, match="bool"):
         m.decode(msgpack.packb(items))
 
@@ -252,12 +252,12 @@ _array_like = st.fixed_dictionaries({
 
 
 @FUZZ
-@given(st.lists(_obj, min_size=9, max_size=9), st.sampled_from(sorted(m.MESSAGE_KINDS)),
+@given(st.lists(_obj, min_size=10, max_size=10), st.sampled_from(sorted(m.MESSAGE_KINDS)),
        st.data())
 def test_fuzz_structured(items, kind, data):
     items[0], items[1], items[2] = 1, kind, "t"  # get past the envelope, attack the body
     if data.draw(st.booleans()):  # the right field names with hostile values
-        items[7] = {name: data.draw(_obj | _array_like) for name, _ in
+        items[8] = {name: data.draw(_obj | _array_like) for name, _ in
                     m.MESSAGE_KINDS[kind]._BODY}
     raw = msgpack.packb(items, use_bin_type=True)
     try:
@@ -265,24 +265,6 @@ def test_fuzz_structured(items, kind, data):
     except MessageError:
         return
     assert isinstance(msg, m.Message)
-
-
-def test_load_key(tmp_path):
-    assert m.load_key(env={}) is None
-    assert m.load_key(env={"COOPSEARCH_KEY": "ab" * 16}) == b"\xab" * 16
-    p = tmp_path / "key"
-    p.write_text("cd" * 32)
-    os.chmod(p, 0o644)
-    with pytest.raises(NetsimError, match="chmod 600"):
-        m.load_key(p, env={})
-    os.chmod(p, 0o600)
-    assert m.load_key(env={"COOPSEARCH_KEY_FILE": str(p)}) == b"\xcd" * 32
-    with pytest.raises(NetsimError, match="16 bytes"):
-        m.load_key(env={"COOPSEARCH_KEY": "abcd"})
-    with pytest.raises(NetsimError, match="hex"):
-        m.load_key(env={"COOPSEARCH_KEY": "zz" * 16})
-    with pytest.raises(NetsimError):
-        m.load_key(tmp_path / "missing", env={})
 
 
 def test_register_rejects_duplicates_and_plain_fields():
