@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from netsim.errors import NetsimError
-from netsim.messages import load_key
+from netsim.messages import Party, load_keyring
 from netsim.stdin_watch import watch_stdin
 from netsim.transport import Node
 from planners import ProblemError
@@ -51,7 +51,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--id", type=int, required=True, dest="index", help="this UAV's index in the chain, 0-based")
     p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the netsim's router, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--mission", default="coopsearch", help="mission name (default: coopsearch)")
-    p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
+    p.add_argument("--key-file", metavar="PATH", help="this agent's key file, or the mission secret (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--watch-stdin", action="store_true", help="exit when stdin closes (dies with its parent)")
     p.add_argument("--stages", type=int, metavar="K",
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         team = team_world(load_scenario(args.scenario, stages=args.stages))
         world = own_world(team, args.index)
-        key = load_key(args.key_file)
+        keys = load_keyring(Party.AGENT, team.n_vehicles, args.index, path=args.key_file)
         if args.pair_cache:
             team.load_precomputed(args.pair_cache)
     except (ScenarioError, NetsimError, ProblemError, OSError) as exc:
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, RuntimeError) as exc:
         print(f"coopsearch agent: error: cannot record to {args.record_dir}: {exc}", file=sys.stderr)
         return 2
-    runner = AgentRunner(proto, key=key, recorder=recorder)
+    runner = AgentRunner(proto, keys=keys, recorder=recorder)
     seen_coordinator = threading.Event()
 
     gone: dict[str, float] = {}  # "coordinator" / "netsim": since when its liveliness is away

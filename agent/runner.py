@@ -28,7 +28,20 @@ from collections.abc import Callable
 import numpy as np
 
 from netsim.errors import MessageError, TransportError
-from netsim.messages import COORDINATOR, MAX_SEQ, Commit, Hello, Message, Rejoin, Shutdown, StageStart, Telemetry, decode, encode
+from netsim.messages import (
+    COORDINATOR,
+    MAX_SEQ,
+    Commit,
+    Hello,
+    Keyring,
+    Message,
+    Rejoin,
+    Shutdown,
+    StageStart,
+    Telemetry,
+    decode,
+    encode,
+)
 from netsim.transport import Timer, Transport
 
 from .protocol import AgentProtocol, Committed
@@ -59,8 +72,10 @@ class AgentRunner:
     Parameters
     ----------
     protocol : AgentProtocol
-    key : bytes, optional
-        Mission HMAC key; when set, every message is signed and must verify.
+    keys : Keyring, optional
+        This agent's keys; when set, everything it sends is signed with its own key, and it
+        accepts on the radio only what the netsim delivered to it (its delivery key) and on
+        the stage channel only what the coordinator signed (the control key).
     on_commit : callable, optional
         Called with each :class:`~agent.protocol.Committed` (for tests and logs).
     pid : int, optional
@@ -80,7 +95,7 @@ class AgentRunner:
     def __init__(
         self,
         protocol: AgentProtocol,
-        key: bytes | None = None,
+        keys: Keyring | None = None,
         on_commit: Callable[[Committed], None] | None = None,
         pid: int | None = None,
         recorder: AgentRecorder | None = None,
@@ -89,7 +104,11 @@ class AgentRunner:
         self.recorder = recorder
         # Identifies this incarnation of the agent in Hello (the OS pid of its process).
         self.pid = os.getpid() if pid is None else int(pid)
-        self.key = key
+        self.keys = keys
+        # What this agent signs with, and what each inbound channel must verify under.
+        self._sign = None if keys is None else keys.agent_key(protocol.index)
+        self._accept = {} if keys is None else {"radio": keys.delivery_key(protocol.index),
+                                                "stage": keys.control_key()}
         self.on_commit = on_commit
         self.transport: Transport | None = None
         self.rejected: Counter[str] = Counter()
@@ -128,7 +147,9 @@ class AgentRunner:
         if self.done or self.transport is None:
             return
         try:
-            msg = decode(payload, self.key)
+            if self.keys is not None and channel not in self._accept:
+                raise MessageError(f"nothing is accepted on {channel!r}", "channel")
+            msg = decode(payload, self._accept.get(channel))
         except MessageError as exc:
             self.rejected[exc.reason or "malformed"] += 1
             return
@@ -231,7 +252,7 @@ class AgentRunner:
     def _publish(self, channel: str, msg: Message) -> None:
         assert self.transport is not None
         try:
-            self.transport.publish(channel, encode(msg, self.key))
+            self.transport.publish(channel, encode(msg, self._sign))
         except (MessageError, TransportError):
             self.rejected["publish_failed"] += 1
 
@@ -252,7 +273,7 @@ class AgentRunner:
         for o in sorted(outputs, key=self._urgency):
             if isinstance(o, Send):
                 try:
-                    self.transport.send_radio(o.recipient, encode(o.message, self.key))
+                    self.transport.send_radio(o.recipient, encode(o.message, self._sign))
                 except (TransportError, MessageError):
                     self.rejected["send_failed"] += 1
                 else:

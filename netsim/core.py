@@ -6,12 +6,23 @@ reject identically: it peeks at radio headers and routes them through the
 :class:`~netsim.linkmodel.LinkModel`, learns positions from stage starts, commits and
 telemetry, holds next-stage messages until their stage's positions are known, applies live
 fault commands and keeps the statistics.
+
+With a :class:`~netsim.messages.Keyring`, every inbound message is first *screened*: its MAC
+must verify under the key of the party its key expression names (agent *i* for
+``radio/tx/<i>``, ``telemetry/<i>`` and ``control/commit/<i>``, the coordinator for stage
+positions and fault commands), before any byte of it is decoded (:meth:`NetsimCore.screen`).
+A radio message is then routed once per transmission (sender, stage, seq, copy, recipient):
+a second one is a ``replay``, a sender's transmissions in one stage are bounded (``flood``), and each
+delivery is re-signed with its recipient's delivery key (:meth:`NetsimCore.delivery`), the
+only key an agent accepts on its inbox.
 """
 
 from __future__ import annotations
 
 import json
+from collections import Counter
 from collections.abc import Callable
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -24,15 +35,37 @@ from .messages import (
     COORDINATOR,
     Commit,
     FaultCommand,
+    Keyring,
     Message,
     StagePositions,
     Telemetry,
     decode,
     peek_header,
+    resign,
     verify,
 )
 
-__all__ = ["NetsimCore"]
+__all__ = ["Inbound", "NetsimCore", "MAX_TRANSMISSIONS_PER_STAGE"]
+
+#: Radio transmissions one sender may have routed in one stage (beyond: ``flood``). A
+#: stage's protocol sends a few dozen per agent, retransmissions included.
+MAX_TRANSMISSIONS_PER_STAGE = 4096
+
+#: How many stages before the latest started a radio message may belong to (older: ``stale``).
+_WINDOW_STAGES = 2
+
+
+class Inbound(StrEnum):
+    """What the netsim receives, by the key it arrives on."""
+
+    RADIO = "radio"  # radio/tx/<i>
+    TELEMETRY = "telemetry"  # telemetry/<i>
+    COMMIT = "commit"  # control/commit/<i>
+    STAGE = "stage"  # netsim/stage
+    FAULT = "fault"  # netsim/fault
+
+
+_FROM_AGENT = frozenset({Inbound.RADIO, Inbound.TELEMETRY, Inbound.COMMIT})
 
 
 class NetsimCore:
@@ -54,21 +87,30 @@ class NetsimCore:
         Mission name; messages of other missions are rejected.
     link : LinkModel
         The radio.
-    key : bytes, optional
-        Mission HMAC key; if given, unauthenticated radio, telemetry, stage and fault traffic is
-        rejected (reason ``"mac"``).
+    keys : Keyring, optional
+        The netsim's keys; if given, traffic that does not verify under its sender's key is
+        refused (reason ``"mac"``) and deliveries are re-signed for their recipients.
     """
 
-    def __init__(self, mission: str, link: LinkModel, key: bytes | None = None) -> None:
+    def __init__(self, mission: str, link: LinkModel, keys: Keyring | None = None) -> None:
         self.mission = mission
-        self.key = key
+        self.keys = keys
         self._start(link)
+
+    @property
+    def stats_key(self) -> bytes | None:
+        """What the statistics reply is signed with (the coordinator's key)."""
+        return None if self.keys is None else self.keys.coordinator_key()
 
     def _start(self, link: LinkModel) -> None:
         """Everything one mission's traffic changes, as before its first message."""
         self.link = link
         self.t0: float | None = None
         self.rejected: dict[str, int] = {}
+        #: Refusals of :meth:`screen` (kept apart: the relay counts them outside its lock).
+        self.screened: Counter[str] = Counter()
+        #: MAC refusals by the agent the key expression named (a part with another key).
+        self.refused_by_sender: Counter[int] = Counter()
         self.commands: list[dict[str, Any]] = []
         # Radio messages accepted for routing, by stage and kind (protocol accounting).
         self.kinds: dict[int, dict[str, int]] = {}
@@ -78,6 +120,8 @@ class NetsimCore:
         # on_radio), and copies released since the caller last took them.
         self._held: list[tuple[int, int, int, bytes]] = []
         self._released: list[tuple[float, int, bytes]] = []
+        # Transmissions routed, (seq, copy, recipient) by (sender, stage), for the latest stages.
+        self._window: dict[tuple[int, int], set[tuple[int, int, int]]] = {}
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -86,21 +130,57 @@ class NetsimCore:
         """Seconds since mission start (0 before the first StageStart)."""
         return 0.0 if self.t0 is None else max(0.0, t - self.t0)
 
-    def on_radio(self, tx_sender: int, payload: bytes, t: float) -> list[tuple[float, int]]:
-        """Route one message published on ``radio/tx/<tx_sender>`` at time ``t``.
+    def screen(self, inbound: Inbound, tx: int | None, payload: bytes) -> str | None:
+        """Why ``payload``, arriving on an ``inbound`` key (of agent ``tx`` for agents' keys),
+        is refused before any of it is decoded; None if its MAC verifies (or without keys).
+
+        Pure: reads only the keyring, so the relay calls it from any thread, outside its lock
+        (a flood of forged bytes then never contends with routing or the statistics).
+        Count a refusal with :meth:`count_screened`.
+        """
+        if self.keys is None:
+            return None
+        if inbound in _FROM_AGENT:
+            if tx is None or not 0 <= tx < self.link.n_agents:
+                return "sender_mismatch"
+            key = self.keys.agent_key(tx)
+        else:
+            key = self.keys.coordinator_key()
+        return None if verify(payload, key) else "mac"
+
+    def count_screened(self, reason: str, inbound: Inbound, tx: int | None) -> None:
+        """Count a refusal of :meth:`screen` (a MAC one also by the agent it claimed)."""
+        self.screened[reason] += 1
+        if reason == "mac" and inbound in _FROM_AGENT and tx is not None:
+            self.refused_by_sender[tx] += 1
+
+    def _screened(self, inbound: Inbound, tx: int | None, payload: bytes) -> bool:
+        reason = self.screen(inbound, tx, payload)
+        if reason is not None:
+            self.count_screened(reason, inbound, tx)
+        return reason is None
+
+    def delivery(self, payload: bytes, dst: int) -> bytes:
+        """``payload`` (routed to agent ``dst``) as delivered: re-signed with ``dst``'s
+        delivery key."""
+        return payload if self.keys is None else resign(payload, self.keys.delivery_key(dst))
+
+    def on_radio(self, tx_sender: int, payload: bytes, t: float, *, screened: bool = False) -> list[tuple[float, int]]:
+        """Route one message published on ``radio/tx/<tx_sender>`` at time ``t``
+        (``screened``: :meth:`screen` passed it already).
 
         Returns
         -------
         list of (delay, dst)
-            One entry per copy to deliver (extra delay in seconds, recipient agent).
+            One entry per copy to deliver (extra delay in seconds, recipient agent); deliver
+            :meth:`delivery` of the payload.
         """
+        if not screened and not self._screened(Inbound.RADIO, tx_sender, payload):
+            return []
         try:
             h = peek_header(payload)
         except MessageError as exc:
             self._reject(exc.reason)
-            return []
-        if self.key is not None and not verify(payload, self.key):
-            self._reject("mac")
             return []
         if h.mission != self.mission:
             self._reject("mission")
@@ -116,6 +196,18 @@ class NetsimCore:
         else:
             self._reject("recipient")
             return []
+        if h.stage < self.stage_clock - _WINDOW_STAGES:
+            self._reject("stale")
+            return []
+        routed = self._window.setdefault((h.sender, h.stage), set())
+        transmission = (h.seq, h.copy, h.recipient)
+        if transmission in routed:
+            self._reject("replay")
+            return []
+        if len(routed) >= MAX_TRANSMISSIONS_PER_STAGE:
+            self._reject("flood")
+            return []
+        routed.add(transmission)
         per = self.kinds.setdefault(h.stage, {})
         per[h.kind] = per.get(h.kind, 0) + len(dsts)
         now = self.mission_time(t)
@@ -184,34 +276,39 @@ class NetsimCore:
         out, self._released = self._released, []
         return out
 
-    def _decoded(self, payload: bytes) -> Message | None:
-        """``payload`` decoded and verified, or None (counted) if it is not."""
+    def _decoded(self, inbound: Inbound, tx: int | None, payload: bytes, screened: bool) -> Message | None:
+        """``payload`` screened (unless ``screened``) and decoded, or None (counted)."""
+        if not screened and not self._screened(inbound, tx, payload):
+            return None
         try:
-            return decode(payload, self.key)
+            return decode(payload)
         except MessageError as exc:
             self._reject(exc.reason)
             return None
 
-    def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Telemetry | None:
+    def on_telemetry(self, tx_agent: int, payload: bytes, t: float = 0.0, *,
+                     screened: bool = False) -> Telemetry | None:
         """Record the position in a telemetry message from ``telemetry/<tx_agent>`` (at
         time ``t``); held messages it makes routable go to :meth:`take_released`."""
-        return self._learn_position(tx_agent, payload, t, Telemetry, "telemetry",
-                                    lambda msg: (msg.position, msg.stage))
+        return self._learn_position(tx_agent, payload, t, Telemetry, Inbound.TELEMETRY,
+                                    lambda msg: (msg.position, msg.stage), screened)
 
-    def on_commit(self, tx_agent: int, payload: bytes, t: float = 0.0) -> Commit | None:
+    def on_commit(self, tx_agent: int, payload: bytes, t: float = 0.0, *,
+                  screened: bool = False) -> Commit | None:
         """Learn from agent ``tx_agent``'s :class:`~netsim.messages.Commit` (on
         ``control/commit/<tx_agent>``, at time ``t``) where it will be in the next stage: row 0
         of the plan. An agent's commit is its telemetry (one message instead of two on the
         stage's critical path); held messages it makes routable go to :meth:`take_released`."""
-        return self._learn_position(tx_agent, payload, t, Commit, "commit",
-                                    lambda msg: (msg.plan[0], msg.stage + 1))
+        return self._learn_position(tx_agent, payload, t, Commit, Inbound.COMMIT,
+                                    lambda msg: (msg.plan[0], msg.stage + 1), screened)
 
-    def _learn_position(self, tx_agent: int, payload: bytes, t: float, kind: type, reason: str,
-                        where: Callable[[Any], tuple[np.ndarray, int]]) -> Any:
+    def _learn_position(self, tx_agent: int, payload: bytes, t: float, kind: type, inbound: Inbound,
+                        where: Callable[[Any], tuple[np.ndarray, int]], screened: bool) -> Any:
         """Record the position ``where(msg)`` says (position, stage) of a ``kind`` message that
         agent ``tx_agent`` sent in this mission, and release what it makes routable; refusals
-        count as ``reason`` (``<reason>_dimension`` for a position of another dimension)."""
-        msg = self._decoded(payload)
+        count as ``inbound`` (``<inbound>_dimension`` for a position of another dimension)."""
+        reason = str(inbound)
+        msg = self._decoded(inbound, tx_agent, payload, screened)
         if msg is None:
             return None
         if not isinstance(msg, kind) or msg.mission != self.mission \
@@ -231,11 +328,11 @@ class NetsimCore:
         self._release(t)
         return msg
 
-    def on_stage(self, payload: bytes, t: float) -> StagePositions | None:
+    def on_stage(self, payload: bytes, t: float, *, screened: bool = False) -> StagePositions | None:
         """A stage starts (the coordinator's :class:`StagePositions` on ``netsim/stage``, at
         time ``t``): record every UAV's position for it, start the mission clock, and release
         the held messages of the stage (see :meth:`take_released`)."""
-        msg = self._decoded(payload)
+        msg = self._decoded(Inbound.STAGE, None, payload, screened)
         if msg is None:
             return None
         n = self.link.n_agents
@@ -257,14 +354,18 @@ class NetsimCore:
             self.t0 = t
         self.link.tick(msg.stage, self.mission_time(t))
         self.stage_clock = max(self.stage_clock, msg.stage)
+        oldest = self.stage_clock - _WINDOW_STAGES
+        self._window = {k: v for k, v in self._window.items() if k[1] >= oldest}
         self._release(t)  # the stage has begun: route with its positions
         return msg
 
-    def on_fault(self, payload: bytes, t: float) -> str | None:
+    def on_fault(self, payload: bytes, t: float, *, screened: bool = False) -> str | None:
         """Apply a live :class:`FaultCommand`; returns an error text if it was refused."""
         err = None
         try:
-            msg = decode(payload, self.key)
+            if not screened and not self._screened(Inbound.FAULT, None, payload):
+                raise MessageError("missing or invalid mac", "mac")
+            msg = decode(payload)
             if not isinstance(msg, FaultCommand) or msg.mission != self.mission:
                 raise MessageError("not a fault command of this mission")
             now = self.mission_time(t)
@@ -285,11 +386,18 @@ class NetsimCore:
             self.commands.append({"error": err, "time": self.mission_time(t)})
         return err
 
+    def refused(self) -> Counter[str]:
+        """Every refusal so far, by reason (screened ones included)."""
+        out = Counter(self.rejected)
+        out.update(self.screened)
+        return out
+
     def stats(self) -> dict[str, Any]:
         """The link model's statistics plus ``mission``, ``rejected`` and ``commands``."""
         s = self.link.stats()
         s["mission"] = self.mission
-        s["rejected"] = dict(sorted(self.rejected.items()))
+        s["rejected"] = dict(sorted(self.refused().items()))
+        s["refused_by_sender"] = {str(i): n for i, n in sorted(self.refused_by_sender.items())}
         s["commands"] = list(self.commands)
         totals: dict[str, int] = {}
         for per in self.kinds.values():
@@ -297,5 +405,5 @@ class NetsimCore:
                 totals[kind] = totals.get(kind, 0) + n
         s["kinds"] = {"totals": dict(sorted(totals.items())),
                       "per_stage": {str(k): dict(sorted(v.items())) for k, v in sorted(self.kinds.items())}}
-        s["authenticated"] = self.key is not None
+        s["authenticated"] = self.keys is not None
         return s

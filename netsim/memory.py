@@ -40,6 +40,7 @@ from .errors import TransportError
 from .faults import FaultSchedule
 from .keys import validate_mission
 from .linkmodel import LinkModel
+from .messages import Keyring
 from .transport import RECEIVES, Handler, Node, PeerHandler, check_delay, check_publish, check_radio
 
 __all__ = ["MemoryNetwork", "MemoryTransport", "MemoryTimer"]
@@ -81,8 +82,8 @@ class MemoryNetwork:
         Seed of the link model.
     latency : float
         One hop (client to router, or router to client), seconds.
-    key : bytes, optional
-        Mission HMAC key for the netsim (see :class:`NetsimCore`).
+    keys : Keyring, optional
+        The netsim's keys (see :class:`NetsimCore`).
     link : LinkModel, optional
         Use this link model instead of building one.
     jitter : float
@@ -92,7 +93,7 @@ class MemoryNetwork:
 
     def __init__(self, mission: str, n_agents: int = 1, comm_range: float = math.inf,
                  metric: str = "lateral", faults: FaultSchedule | None = None, seed: int = 0,
-                 latency: float = 1e-4, key: bytes | None = None,
+                 latency: float = 1e-4, keys: Keyring | None = None,
                  link: LinkModel | None = None, jitter: float = 0.0) -> None:
         self.mission = validate_mission(mission)
         self.latency = check_delay(latency)
@@ -102,7 +103,7 @@ class MemoryNetwork:
         self._hop_at: dict[tuple[Node | None, Node], float] = {}
         self.link = link if link is not None else LinkModel(n_agents, comm_range, metric,
                                                             faults, seed)
-        self.core = NetsimCore(mission, self.link, key)
+        self.core = NetsimCore(mission, self.link, keys)
         self._now = 0.0
         self._heap: list[tuple[float, int, MemoryTimer]] = []
         self._seq = itertools.count()
@@ -242,7 +243,7 @@ class MemoryNetwork:
 
     def _radio_at_router(self, sender: int, payload: bytes) -> None:
         for delay, dst in self.core.on_radio(sender, payload, self._now):
-            self._hop(None, Node.agent(dst), "radio", payload, delay)
+            self._hop(None, Node.agent(dst), "radio", self.core.delivery(payload, dst), delay)
 
     def _publish_at_router(self, node: Node, channel: str, payload: bytes) -> None:
         if channel == "telemetry":
@@ -255,7 +256,7 @@ class MemoryNetwork:
             self.core.on_fault(payload, self._now)
             return  # only the netsim listens to faults
         for delay, dst, held in self.core.take_released():
-            self._hop(None, Node.agent(dst), "radio", held, delay)
+            self._hop(None, Node.agent(dst), "radio", self.core.delivery(held, dst), delay)
         if channel != "clock":  # the netsim's alone
             self._fanout(node, channel, payload)
 

@@ -48,11 +48,11 @@ from typing import Any
 import zenoh
 
 from . import keys
-from .core import NetsimCore
+from .core import Inbound, NetsimCore
 from .errors import NetsimError
 from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
-from .messages import load_key, seal_stats
+from .messages import Party, load_keyring, seal_stats
 from .stdin_watch import watch_stdin
 from .zenoh_transport import open_session, router_config, use_mission_runtime
 
@@ -83,6 +83,7 @@ class Relay:
         self._delayed: list[tuple[float, int, int, bytes]] = []
         self._dseq = itertools.count()
         self._lock = threading.Lock()  # core state: callbacks, delay worker, stats queries
+        self._screen_lock = threading.Lock()  # the core's counts of screened refusals
         self._stopping = threading.Event()
         self._worker: threading.Thread | None = None
         self._session: zenoh.Session | None = None
@@ -104,21 +105,20 @@ class Relay:
             self._rx = [s.declare_publisher(keys.radio_rx(m, d), congestion_control=_BLOCK)
                         for d in range(n)]
 
-            def inbound(kind: str):
+            def inbound(kind: Inbound):
                 def cb(sample: zenoh.Sample) -> None:
                     # Routed right here: a hand-over to another thread would cost every hop
                     # a thread wake-up and a GIL transfer (measured: ~15 % of a hop).
                     if not self._stopping.is_set():
-                        self._process((kind, str(sample.key_expr), sample.payload.to_bytes(),
-                                       time.monotonic()))
+                        self._receive(kind, str(sample.key_expr), sample.payload.to_bytes())
                 return cb
 
             self._subs = [
-                s.declare_subscriber(keys.radio_tx_all(m), inbound("radio")),
-                s.declare_subscriber(keys.telemetry_all(m), inbound("telemetry")),
-                s.declare_subscriber(keys.control_commit_all(m), inbound("commit")),
-                s.declare_subscriber(keys.netsim_stage(m), inbound("stage")),
-                s.declare_subscriber(keys.netsim_fault(m), inbound("fault")),
+                s.declare_subscriber(keys.radio_tx_all(m), inbound(Inbound.RADIO)),
+                s.declare_subscriber(keys.telemetry_all(m), inbound(Inbound.TELEMETRY)),
+                s.declare_subscriber(keys.control_commit_all(m), inbound(Inbound.COMMIT)),
+                s.declare_subscriber(keys.netsim_stage(m), inbound(Inbound.STAGE)),
+                s.declare_subscriber(keys.netsim_fault(m), inbound(Inbound.FAULT)),
             ]
             self._queryable = s.declare_queryable(keys.netsim_stats(m), self._on_query)
             self._worker = threading.Thread(target=self._run, name="netsim-worker", daemon=True)
@@ -128,45 +128,54 @@ class Relay:
             self.close()
             raise
 
+    def _receive(self, kind: Inbound, key: str, payload: bytes) -> None:
+        """One inbound sample: screened here, outside the lock (forged bytes cost a MAC and
+        a count, and never delay routing or a statistics query), then handled."""
+        tx: int | None = None
+        if kind in (Inbound.RADIO, Inbound.TELEMETRY, Inbound.COMMIT):
+            try:
+                tx = keys.last_id(key)
+            except NetsimError:
+                tx = None
+        reason = self.core.screen(kind, tx, payload)
+        if reason is not None:
+            with self._screen_lock:
+                self.core.count_screened(reason, kind, tx)
+            return
+        self._process((kind, tx, payload, time.monotonic()))
+
     def _on_query(self, query: zenoh.Query) -> None:
         try:
-            query.reply(query.key_expr, seal_stats(self.stats(), self.core.mission, self.core.key))
+            query.reply(query.key_expr, seal_stats(self.stats(), self.core.mission, self.core.stats_key))
         except zenoh.ZError as exc:  # the querier went away: nothing to answer
             print(f"netsim: stats reply failed: {exc}", file=sys.stderr)
 
     def stats(self) -> dict[str, Any]:
         """The netsim statistics plus a ``relay`` section (uptime, forwarded, queued)."""
-        with self._lock:
+        with self._lock, self._screen_lock:
             s = self.core.stats()
             s["relay"] = {"uptime_s": time.monotonic() - self.started,
                           "forwarded": self.forwarded, "delayed_queued": len(self._delayed),
                           "endpoint": self.listen}
         return s
 
-    def _handle(self, kind: str, key: str, payload: bytes, t: float) -> None:
+    def _handle(self, kind: Inbound, tx: int | None, payload: bytes, t: float) -> None:
         core = self.core
-        if kind == "radio":
-            try:
-                sender = keys.last_id(key)
-            except NetsimError:
-                core._reject("sender_mismatch")
-                return
-            for delay, dst in core.on_radio(sender, payload, t):
+        if kind is Inbound.RADIO:
+            assert tx is not None
+            for delay, dst in core.on_radio(tx, payload, t, screened=True):
                 self._forward(dst, payload, delay, t)
-        elif kind == "telemetry":
-            try:
-                core.on_telemetry(keys.last_id(key), payload, t)
-            except NetsimError:
-                core._reject("telemetry")
-        elif kind == "commit":
-            try:
-                core.on_commit(keys.last_id(key), payload, t)
-            except NetsimError:
-                core._reject("commit")
-        elif kind == "stage":
-            core.on_stage(payload, t)
-        elif kind == "fault":
-            err = core.on_fault(payload, t)
+        elif kind is Inbound.TELEMETRY or kind is Inbound.COMMIT:
+            if tx is None:
+                core._reject(str(kind))
+            elif kind is Inbound.TELEMETRY:
+                core.on_telemetry(tx, payload, t, screened=True)
+            else:
+                core.on_commit(tx, payload, t, screened=True)
+        elif kind is Inbound.STAGE:
+            core.on_stage(payload, t, screened=True)
+        elif kind is Inbound.FAULT:
+            err = core.on_fault(payload, t, screened=True)
             if err:
                 print(f"netsim: fault command refused: {err}", file=sys.stderr)
         # Telemetry and stage starts release held next-stage messages (empty otherwise).
@@ -174,6 +183,7 @@ class Relay:
             self._forward(dst, held, delay, t)
 
     def _forward(self, dst: int, payload: bytes, delay: float, t: float) -> None:
+        payload = self.core.delivery(payload, dst)
         if delay <= 0.0:
             self._rx[dst].put(payload)
             self.forwarded += 1
@@ -181,7 +191,7 @@ class Relay:
             heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
             self._wake.put(None)  # the worker recomputes its next due time
 
-    def _process(self, item: tuple[str, str, bytes, float] | None) -> None:
+    def _process(self, item: tuple[Inbound, int | None, bytes, float] | None) -> None:
         """Handle one inbound item (None: none) and deliver the delayed copies now due.
 
         Called on the Zenoh callback thread that received the sample, so a message is routed
@@ -250,7 +260,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--metric", choices=METRICS, help="how range is measured (default: the scenario's world's)")
     p.add_argument("--faults", metavar="FAULTS.toml", help="fault schedule (TOML)")
     p.add_argument("--seed", type=int, default=0, help="seed of the link model's random draws (default: 0)")
-    p.add_argument("--key-file", metavar="PATH", help="mission HMAC key file (mode 0600)")
+    p.add_argument("--key-file", metavar="PATH", help="the netsim's key file, or the mission secret (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 router config (user/password, TLS)")
     p.add_argument("--stats-out", metavar="FILE", help=argparse.SUPPRESS)
     p.add_argument("--watch-stdin", action="store_true", help=argparse.SUPPRESS)
@@ -286,7 +296,7 @@ def run(args: argparse.Namespace) -> int:
         faults = (FaultSchedule.from_toml_file(args.faults, n)
                   if args.faults else None)
         link = LinkModel(n, comm_range, metric, faults, args.seed)
-        core = NetsimCore(args.mission, link, load_key(args.key_file))
+        core = NetsimCore(args.mission, link, load_keyring(Party.NETSIM, link.n_agents, path=args.key_file))
     except (NetsimError, ScenarioError) as exc:
         print(f"netsim: error: {exc}", file=sys.stderr)
         return 2

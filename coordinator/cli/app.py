@@ -55,7 +55,8 @@ __all__ = [
 #: Modules that contribute subcommands through a module-level ``COMMANDS`` list.
 COMMAND_MODULES: tuple[str, ...] = ("coordinator.cli.mission_commands", "coordinator.cli.fault_commands",
                                      "coordinator.cli.deploy_commands", "coordinator.cli.view_commands",
-                                     "coordinator.cli.figure_commands", "coordinator.cli.sweep_commands")
+                                     "coordinator.cli.figure_commands", "coordinator.cli.sweep_commands",
+                                     "coordinator.cli.keys_commands")
 
 #: What ``coopsearch demo`` compares (brute force and the naive reference are too slow).
 DEMO_ALGORITHMS: tuple[str, ...] = tuple(a for a in ALGORITHMS if a not in ("brute-force", "optimal-naive"))

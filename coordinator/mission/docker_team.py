@@ -6,9 +6,10 @@ coordinator) and one container per agent, which reach the router by the netsim c
 name. After start-up it is a :class:`~coordinator.mission.process_team.ZenohTeam` like any
 other: the same protocols, faults and report.
 
-* The mission key reaches the containers as a read-only mounted file of mode 0600 (never in
-  an environment variable or on a command line: ``docker inspect`` shows both), beside copies
-  of the scenario and the files it reads, the fault schedule and the shared pair cache.
+* Each part's keys reach its container alone, as a read-only mounted file of mode 0600 (never
+  in an environment variable or on a command line: ``docker inspect`` shows both); beside it,
+  every container mounts copies of the scenario and the files it reads, the fault schedule and
+  the shared pair cache.
 * Each container's stdin is attached to this process and closes with it (``StdinOnce``): if
   the coordinator dies, every part exits by itself, as spawned processes do. Everything
   carries the mission's labels; :meth:`close` removes it all, and a later mission removes what
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from coordinator.errors import CoordinatorError
+from netsim.messages import Keyring, Party, draw_secret, party_file
 from netsim.zenoh_transport import free_tcp_port
 from scenario import load_scenario
 from scenario.inputs import scenario_inputs
@@ -59,6 +61,7 @@ ROUTER_PORT = 7447
 
 _MISSION_DIR = "/mission"
 _RECORDS_DIR = "/records"  # writable: the agents' own recordings (--record-agents)
+_KEY_FILE = "/keys/own.key"  # each part's own key file, mounted on its own
 #: The team knows when each part is up (the netsim's READY, each agent's Hello) and down (its
 #: Zenoh liveliness): the image's health check, a Python process every few seconds in every
 #: container, would only take CPU from the mission (a fifth of both cores at N = 32).
@@ -103,6 +106,7 @@ class DockerTeam(ZenohTeam):
         self._agents: dict[int, Any] = {}
         self._stdins: list[Any] = []
         self._workdir: Path | None = None
+        self._keydir: Path | None = None
         self._setup: TeamSetup | None = None
         self._initial: list[str] = []
         self._restarted: list[str] = []
@@ -124,7 +128,8 @@ class DockerTeam(ZenohTeam):
         self.image = image.id
         sweep_leftovers(client)
         self.mission = setup.mission or f"m{secrets.token_hex(4)}"
-        self.key = secrets.token_bytes(32)
+        self._secret = draw_secret()
+        self.keys = Keyring.from_secret(self._secret, Party.COORDINATOR, self.n)
         self._labels = {MISSION_LABEL: self.mission, OWNER_LABEL: owner_label()}
         self._user, uid = container_user()
         self._workdir = self._mission_files(setup, uid)
@@ -147,15 +152,19 @@ class DockerTeam(ZenohTeam):
         self._initial = [c.name for c in started]
 
     def _mission_files(self, setup: TeamSetup, uid: int) -> Path:
-        """The host directory mounted read-only at /mission: key, faults, the shared pair cache."""
+        """The host directory mounted read-only at /mission (faults, the shared pair cache),
+        and beside it each part's key file, which only that part's container mounts."""
         work = Path(tempfile.mkdtemp(prefix="coopsearch-docker-"))
         work.chmod(0o755)
-        key = work / "key"
-        fd = os.open(key, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write((self.key or b"").hex() + "\n")
-        if os.getuid() == 0:
-            os.chown(key, uid, uid)
+        self._keydir = Path(tempfile.mkdtemp(prefix="coopsearch-keys-"))
+        parties = [(Party.NETSIM, None)] + [(Party.AGENT, i) for i in range(self.n)]
+        for party, i in parties:
+            key = self._keydir / _key_name(party, i)
+            fd = os.open(key, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "w", encoding="ascii") as fh:
+                fh.write(party_file(self._secret, party, self.n, i))
+            if os.getuid() == 0:
+                os.chown(key, uid, uid)
         if setup.faults_path is not None:
             shutil.copy(setup.faults_path, work / "faults.toml")
             (work / "faults.toml").chmod(0o644)
@@ -179,9 +188,10 @@ class DockerTeam(ZenohTeam):
             p.chmod(0o644)
         return work
 
-    def _volumes(self) -> dict[str, dict[str, str]]:
-        assert self._workdir is not None and self._setup is not None
-        volumes = {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"}}
+    def _volumes(self, key_name: str) -> dict[str, dict[str, str]]:
+        assert self._workdir is not None and self._setup is not None and self._keydir is not None
+        volumes = {str(self._workdir): {"bind": _MISSION_DIR, "mode": "ro"},
+                   str(self._keydir / key_name): {"bind": _KEY_FILE, "mode": "ro"}}
         records = self._setup.agent_records
         if records is not None:
             volumes[str(Path(records.directory).resolve())] = {"bind": _RECORDS_DIR, "mode": "rw"}
@@ -191,12 +201,13 @@ class DockerTeam(ZenohTeam):
         assert self._setup is not None and self._setup.scenario_path is not None
         return f"{_MISSION_DIR}/scenario/{Path(self._setup.scenario_path).name}"
 
-    def _create(self, name: str, command: list[str], **kwargs: Any) -> Any:
-        """Create and start one part, its stdin attached to this process (closed with it)."""
+    def _create(self, name: str, command: list[str], key_name: str, **kwargs: Any) -> Any:
+        """Create and start one part (with its own key file), its stdin attached to this
+        process (closed with it)."""
         assert self._client is not None and self._network is not None
         container = self._client.containers.create(
             self.image, command, name=name, labels=self._labels, network=self._network.name, user=self._user,
-            volumes=self._volumes(), environment={"COOPSEARCH_KEY_FILE": f"{_MISSION_DIR}/key"},
+            volumes=self._volumes(key_name), environment={"COOPSEARCH_KEY_FILE": _KEY_FILE},
             stdin_open=True, detach=False, init=False, healthcheck=_NO_HEALTHCHECK, **kwargs)
         sock = self._client.api.attach_socket(container.id, params={"stdin": 1, "stream": 1})
         self._stdins.append(sock)
@@ -211,7 +222,7 @@ class DockerTeam(ZenohTeam):
             args += ["--faults", f"{_MISSION_DIR}/faults.toml"]
         # A fixed host port: Docker keeps it when the container is put back on the network
         # after a disconnect, so the coordinator's session finds the router again.
-        netsim = self._create(f"coopsearch-{self.mission}-netsim", args,
+        netsim = self._create(f"coopsearch-{self.mission}-netsim", args, _key_name(Party.NETSIM),
                               ports={f"{ROUTER_PORT}/tcp": ("127.0.0.1", free_tcp_port())})
         deadline = time.monotonic() + self.ready_timeout_s
         while True:
@@ -241,7 +252,7 @@ class DockerTeam(ZenohTeam):
             self._restarts += 1
             args.append("--rejoin")
             name += f"-r{self._restarts}"
-        return self._create(name, args)
+        return self._create(name, args, _key_name(Party.AGENT, i))
 
     def _why_silent(self) -> str:
         words = []
@@ -320,6 +331,13 @@ class DockerTeam(ZenohTeam):
         if self._workdir is not None:
             shutil.rmtree(self._workdir, ignore_errors=True)
             self._workdir = None
+        if self._keydir is not None:
+            shutil.rmtree(self._keydir, ignore_errors=True)
+            self._keydir = None
+
+
+def _key_name(party: Party, agent: int | None = None) -> str:
+    return f"{party}.key" if agent is None else f"agent-{agent}.key"
 
 
 def _remove(container: Any) -> None:

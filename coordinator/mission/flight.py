@@ -128,7 +128,7 @@ def fly(
 
         clock = StageClock(
             mission=team.mission, stages=setup.stages, world=setup.world, budget_s=budget_s,
-            grace_s=team.grace_s(budget_s), period_s=period_s, key=team.key, on_stage=on_stage,
+            grace_s=team.grace_s(budget_s), period_s=period_s, keys=team.keys, on_stage=on_stage,
             algorithm=algorithm, before_stage=before_stage, on_fault=on_fault,
         )
         clock.bind(team.connect(clock.handle))

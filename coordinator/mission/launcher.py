@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,7 +51,7 @@ class Processes:
     Parameters
     ----------
     env : dict, optional
-        Extra environment for every child (e.g. the mission key).
+        Extra environment for every child.
     """
 
     def __init__(self, env: dict[str, str] | None = None) -> None:
@@ -62,13 +62,14 @@ class Processes:
         self.env["PYTHONPATH"] = os.pathsep.join(p for p in (root, self.env.get("PYTHONPATH", "")) if p)
 
     def spawn(self, name: str, module: str, args: Sequence[str], ready_line: str | None = None,
-              timeout_s: float = 30.0) -> Child:
-        """Start ``python -m module args --watch-stdin``; optionally wait for a stdout line."""
+              timeout_s: float = 30.0, env: Mapping[str, str] | None = None) -> Child:
+        """Start ``python -m module args --watch-stdin`` (with ``env`` added to this team's
+        environment: the child's own keys); optionally wait for a stdout line."""
         try:
             proc = subprocess.Popen(
                 _python_cmd(module, [*args, "--watch-stdin"]),
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                env=self.env, text=True, bufsize=1,
+                env={**self.env, **(env or {})}, text=True, bufsize=1,
             )
         except OSError as exc:
             raise LaunchError(f"cannot start {name}: {exc}") from exc

@@ -21,6 +21,7 @@ from agent.runner import AgentRunner
 from agent.worlds import own_world
 from netsim.faults import FaultSchedule
 from netsim.memory import MemoryNetwork
+from netsim.messages import Keyring, Party
 from netsim.transport import Handler, Node, Transport
 from planners import LatticeSpec
 from scenario.world import LatticeTeam
@@ -41,8 +42,9 @@ class MemoryTeam:
         One network hop in virtual seconds.
     jitter_s : float
         Extra delay of each router-to-node hop, up to this (see :class:`MemoryNetwork`).
-    key : bytes, optional
-        Mission HMAC key (none by default: nothing else is on this network).
+    secret : bytes, optional
+        A mission secret from which every party's keys are drawn (none by default: nothing
+        else is on this network).
     algorithm : str
         The protocol the agents start with (every StageStart names the stage's).
 
@@ -52,11 +54,12 @@ class MemoryTeam:
     transport_name = "memory"
     can_disconnect = False
 
-    def __init__(self, *, latency_s: float = 1e-4, jitter_s: float = 0.0, key: bytes | None = None,
+    def __init__(self, *, latency_s: float = 1e-4, jitter_s: float = 0.0, secret: bytes | None = None,
                  algorithm: str = "optimal") -> None:
         self.latency_s = latency_s
         self.jitter_s = jitter_s
-        self.key = key
+        self.secret = secret
+        self.keys: Keyring | None = None
         self.algorithm = algorithm
         self.mission = "memory"
         self.net: MemoryNetwork | None = None
@@ -71,7 +74,7 @@ class MemoryTeam:
         """The network the team flies on."""
         w = setup.world
         return MemoryNetwork(self.mission, n_agents=w.n_vehicles, comm_range=w.comm_range, metric=w.metric,
-                             faults=setup.faults, seed=setup.seed, latency=self.latency_s, key=self.key,
+                             faults=setup.faults, seed=setup.seed, latency=self.latency_s, keys=self._keyring(Party.NETSIM),
                              jitter=self.jitter_s)
 
     def attach_agent(self, index: int, runner: AgentRunner) -> Transport:
@@ -81,8 +84,14 @@ class MemoryTeam:
 
     # -- the Team seam ----------------------------------------------------------------------
 
+    def _keyring(self, party: Party, agent: int | None = None) -> Keyring | None:
+        assert self._setup is not None
+        n = self._setup.world.n_vehicles
+        return None if self.secret is None else Keyring.from_secret(self.secret, party, n, agent)
+
     def start(self, setup: TeamSetup) -> None:
         self._setup = setup
+        self.keys = self._keyring(Party.COORDINATOR)
         self.mission = setup.mission or "memory"
         self.net = self.network(setup)
         worlds = [own_world(setup.world, i) for i in range(setup.world.n_vehicles)]
@@ -98,7 +107,7 @@ class MemoryTeam:
         records = self._setup.agent_records
         recorder = None if records is None else agent_recorder(team, records.directory, records.recording_id, index,
                                                                pid)
-        runner = AgentRunner(proto, key=self.key, pid=pid, recorder=recorder)
+        runner = AgentRunner(proto, keys=self._keyring(Party.AGENT, index), pid=pid, recorder=recorder)
         runner.bind(self.attach_agent(index, runner))
         return runner
 
@@ -187,7 +196,7 @@ def run_lattice_memory_mission(
     seed: int = 0,
     latency_s: float = 1e-4,
     budget_s: float = 1.0,
-    key: bytes | None = None,
+    secret: bytes | None = None,
     on_stage: Callable[[StageRecord], None] | None = None,
     jitter_s: float = 0.0,
 ) -> Flight:
@@ -211,7 +220,8 @@ def run_lattice_memory_mission(
         One network hop, and the extra delay of each router-to-node hop, in virtual seconds.
     budget_s : float
         Stage deadline in virtual seconds.
-    key : bytes, optional
+    secret : bytes, optional
+        Mission secret (every party's keys are drawn from it).
     on_stage : callable, optional
 
     Returns
@@ -220,6 +230,6 @@ def run_lattice_memory_mission(
         Its trajectory int64, ``(stages + 1, N)``.
     """
     world = LatticeTeam.of(spec, field, x_min, positions, stages=stages, comm_range=comm_range)
-    team = MemoryTeam(latency_s=latency_s, jitter_s=jitter_s, key=key, algorithm=algorithm)
+    team = MemoryTeam(latency_s=latency_s, jitter_s=jitter_s, secret=secret, algorithm=algorithm)
     setup = TeamSetup(world, stages, mission=mission, faults=faults, seed=seed)
     return fly(team, setup, algorithm, budget_s=budget_s, on_stage=on_stage)

@@ -21,7 +21,7 @@ from typing import Any
 
 from coordinator.errors import CoordinatorError
 from netsim.errors import NetsimError
-from netsim.messages import load_key
+from netsim.messages import Keyring, Party, draw_secret, load_keyring, party_file
 from netsim.transport import Handler, Node, Transport
 
 from . import registry
@@ -59,7 +59,7 @@ class ZenohTeam:
     def __init__(self, *, zenoh_config: str | None = None) -> None:
         self.zenoh_config = zenoh_config
         self.mission = ""
-        self.key: bytes | None = None
+        self.keys: Keyring | None = None
         self.endpoint = ""
         self.n = 0
         self._transport: Any = None
@@ -85,6 +85,10 @@ class ZenohTeam:
     def grace_s(self, budget_s: float) -> float:
         return max(0.5, budget_s * 0.5)
 
+    def _stats_key(self) -> bytes | None:
+        """The coordinator's key: the netsim signs its statistics with it, fault commands carry it."""
+        return None if self.keys is None else self.keys.coordinator_key()
+
     def _why_silent(self) -> str:
         """What is known about agents that did not come up (their processes' last words)."""
         return ""
@@ -104,7 +108,9 @@ class ZenohTeam:
             raise LaunchError(f"agents {silent} did not say Hello within {timeout_s:.0f} s")
         tr.poll(0.05)  # their start positions (telemetry) reach the netsim on the same path
         self._hellos = clock.hellos
-        registry.register(self.mission, self.endpoint, self.key)  # for `coopsearch fault MISSION ...`
+        # For `coopsearch fault MISSION ...`: it signs as the coordinator, and checks the netsim's
+        # statistics with the same key.
+        registry.register(self.mission, self.endpoint, self._stats_key())
         self._registered = True
         return time.monotonic() - self._t0
 
@@ -136,7 +142,7 @@ class ZenohTeam:
         self._settle()
         # The mission's one question to the netsim, at its end: give a loaded router
         # (a flood on a 2-core machine takes its one worker for seconds) time to answer.
-        return dict(self._transport.query_stats(timeout=STATS_TIMEOUT_S, key=self.key))
+        return dict(self._transport.query_stats(timeout=STATS_TIMEOUT_S, key=self._stats_key()))
 
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         return [{"rejected": clock.agent_rejected.get(i, {})} for i in range(self.n)]
@@ -164,7 +170,8 @@ class HandStartedTeam(ZenohTeam):
     mission : str, optional
         The name the parts were started with (default ``coopsearch``, theirs too).
     key_file : str, optional
-        The mission HMAC key file (else ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY``).
+        The coordinator's key file, or the mission secret (else ``$COOPSEARCH_KEY_FILE`` /
+        ``$COOPSEARCH_KEY``).
     zenoh_config : str, optional
     """
 
@@ -179,9 +186,9 @@ class HandStartedTeam(ZenohTeam):
         super().start(setup)
         self.mission = self._mission or setup.mission or "coopsearch"
         try:
-            self.key = load_key(self._key_file)
+            self.keys = load_keyring(Party.COORDINATOR, self.n, path=self._key_file)
         except NetsimError as exc:
-            raise CoordinatorError(f"mission key: {exc}") from exc
+            raise CoordinatorError(f"mission keys: {exc}") from exc
         self._t0 = time.monotonic()
 
 
@@ -218,11 +225,12 @@ class SpawnedTeam(ZenohTeam):
             raise CoordinatorError("a spawned mission needs a scenario file the agents can load")
         self._setup = setup
         self.mission = setup.mission or f"m{secrets.token_hex(4)}"
-        # A fresh HMAC key per mission, handed to the children in their environment
-        # (never on a command line, where ps would show it).
-        self.key = secrets.token_bytes(32)
+        # Fresh keys per mission: each child gets its own party's in its environment (never
+        # on a command line, where ps would show them); the secret stays here.
+        self._secret = draw_secret()
+        self.keys = Keyring.from_secret(self._secret, Party.COORDINATOR, self.n)
         self._t0 = time.monotonic()
-        self._procs = procs = Processes(env={"COOPSEARCH_KEY": self.key.hex()})
+        self._procs = procs = Processes()
         # What every agent would compute alike at start-up, computed once and shared.
         self._pair_dir = tempfile.mkdtemp(prefix="coopsearch-pairs-")
         atexit.register(shutil.rmtree, self._pair_dir, True)  # also when the mission fails
@@ -233,11 +241,17 @@ class SpawnedTeam(ZenohTeam):
         if setup.faults_path is not None:
             netsim_args += ["--faults", str(setup.faults_path)]
         self._connect_timeout_s = self.ready_timeout_s
-        child = procs.spawn("netsim", "netsim.relay", netsim_args, ready_line="READY", timeout_s=self.ready_timeout_s)
+        child = procs.spawn("netsim", "netsim.relay", netsim_args, ready_line="READY", timeout_s=self.ready_timeout_s,
+                            env=self._keys_env(Party.NETSIM))
         self._netsim_pid = child.pid
         for i in range(self.n):
-            self._agents[i] = procs.spawn(f"agent {i}", "agent.main", self._agent_args(i))
+            self._agents[i] = procs.spawn(f"agent {i}", "agent.main", self._agent_args(i),
+                                          env=self._keys_env(Party.AGENT, i))
         self._initial_pids = [self._agents[i].pid for i in sorted(self._agents)]
+
+    def _keys_env(self, party: Party, agent: int | None = None) -> dict[str, str]:
+        """The environment that hands ``party`` its keys, and only its."""
+        return {"COOPSEARCH_KEY": party_file(self._secret, party, self.n, agent), "COOPSEARCH_KEY_FILE": ""}
 
     def _agent_args(self, i: int) -> list[str]:
         assert self._setup is not None and self._pair_dir is not None
@@ -261,7 +275,8 @@ class SpawnedTeam(ZenohTeam):
     def restart(self, agent: int) -> str | None:
         assert self._procs is not None
         self._agents[agent] = child = self._procs.spawn(f"agent {agent} (restart)", "agent.main",
-                                                        self._agent_args(agent) + ["--rejoin"])
+                                                        self._agent_args(agent) + ["--rejoin"],
+                                                        env=self._keys_env(Party.AGENT, agent))
         self._restarted.append(child.pid)
         return f"agent {agent} restarted (pid {child.pid})"
 

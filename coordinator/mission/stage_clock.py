@@ -27,12 +27,14 @@ from netsim.messages import (
     Commit,
     FaultCommand,
     Hello,
+    Keyring,
     Rejoin,
     Shutdown,
     StagePositions,
     StageStart,
     decode,
     encode,
+    peek_header,
 )
 from netsim.transport import Timer, Transport
 from scenario.world import TeamWorld
@@ -121,7 +123,7 @@ class StageClock:
         budget_s: float,
         grace_s: float = 0.0,
         period_s: float | None = None,
-        key: bytes | None = None,
+        keys: Keyring | None = None,
         on_stage: Callable[[StageRecord], None] | None = None,
         algorithm: str = "optimal",
         before_stage: Callable[[int], list[str]] | None = None,
@@ -135,7 +137,11 @@ class StageClock:
         self.budget_s = budget_s
         self.grace_s = grace_s
         self.period_s = period_s
-        self.key = key
+        self.keys = keys
+        # The agents verify our stage channel with the control key, the netsim our clock
+        # with the coordinator's key.
+        self._control = None if keys is None else keys.control_key()
+        self._clock = None if keys is None else keys.coordinator_key()
         self.on_stage = on_stage
         self.trajectory: list[np.ndarray] = [np.array(world.starts, dtype=np.float64)]
         dim = self.trajectory[0].shape[1]
@@ -176,7 +182,7 @@ class StageClock:
     def shutdown(self, reason: str = "mission complete") -> None:
         """Tell every agent to stop."""
         assert self.transport is not None
-        self.transport.publish("stage", encode(Shutdown(mission=self.mission, sender=COORDINATOR, reason=reason), self.key))
+        self.transport.publish("stage", encode(Shutdown(mission=self.mission, sender=COORDINATOR, reason=reason), self._control))
         self.done = True
 
     def await_hello(self, agent: int) -> None:
@@ -202,7 +208,7 @@ class StageClock:
             self._rejoin_sent.add(n)
             rejoin = Rejoin(mission=self.mission, sender=COORDINATOR, recipient=n, stage=k,
                             position=self.trajectory[-1][n], contingency=self.contingency[n])
-            self.transport.publish("stage", encode(rejoin, self.key))
+            self.transport.publish("stage", encode(rejoin, self._control))
             events.append(f"agent {n} rejoined")
         self.pending_rejoin.clear()
         now = self.transport.now()
@@ -210,10 +216,10 @@ class StageClock:
         # The netsim's clock first: where every UAV starts the stage (agents are not told).
         where = StagePositions(mission=self.mission, sender=COORDINATOR, stage=k,
                                positions=self.trajectory[-1])
-        self.transport.publish("clock", encode(where, self.key))
+        self.transport.publish("clock", encode(where, self._clock))
         msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,
                          algorithm=self.algorithm, final=k + 1 >= self.stages)
-        self.transport.publish("stage", encode(msg, self.key))
+        self.transport.publish("stage", encode(msg, self._control))
         self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
 
     def _give_up(self, k: int) -> None:
@@ -265,7 +271,7 @@ class StageClock:
     def handle(self, channel: str, payload: bytes) -> None:
         """Transport handler."""
         try:
-            msg = decode(payload, self.key)
+            msg = decode(payload, self._key_of(channel, payload))
         except MessageError as exc:
             self.rejected[exc.reason or "malformed"] += 1
             return
@@ -294,6 +300,19 @@ class StageClock:
             self._on_commit(msg)
         else:
             self.rejected["kind"] += 1
+
+    def _key_of(self, channel: str, payload: bytes) -> bytes | None:
+        """What ``payload`` must verify under: a live fault command the coordinator's key, an
+        agent's commit or hello that agent's own key."""
+        if self.keys is None:
+            return None
+        if channel == "fault":
+            return self._clock
+        sender = peek_header(payload).sender
+        key = self.keys.sender_key(sender) if 0 <= sender < self.n else None
+        if key is None:
+            raise MessageError(f"no key of sender {sender}", "sender")
+        return key
 
     def _on_commit(self, msg: Commit) -> None:
         rec = self.current

@@ -33,6 +33,7 @@ from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Protocol
 
 from netsim.faults import FaultSchedule
+from netsim.messages import Keyring
 from netsim.transport import Handler, Transport
 from scenario.world import TeamWorld
 
@@ -112,15 +113,15 @@ class Team(Protocol):
         The report's ``transport``: ``"memory"`` or ``"zenoh"``.
     mission : str
         The mission name (set by :meth:`start`).
-    key : bytes or None
-        The mission HMAC key the coordinator signs and verifies with (set by :meth:`start`).
+    keys : Keyring or None
+        The coordinator's keys, which it signs and verifies with (set by :meth:`start`).
     can_disconnect : bool
         Whether :meth:`disconnect` can take a part off a real network (containers only).
     """
 
     transport_name: str
     mission: str
-    key: bytes | None
+    keys: Keyring | None
     can_disconnect: bool
 
     def start(self, setup: TeamSetup) -> None:

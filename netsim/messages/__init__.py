@@ -8,10 +8,10 @@ One job per module:
 * :mod:`~netsim.messages.framing`: the size cap and safe unpacking of an encoding;
 * :mod:`~netsim.messages.codec`: :func:`encode`, :func:`decode`, :func:`peek_header`;
 * :mod:`~netsim.messages.mac`: HMAC signing and verifying, the signed statistics reply;
-* :mod:`~netsim.messages.keyfile`: where the mission key comes from.
+* :mod:`~netsim.messages.keyring`: each party's keys, and where they come from.
 
 On the wire a message is one msgpack array ``[version, kind, mission, sender, recipient,
-stage, seq, body, mac]``. Everything public is importable from this package, e.g.
+stage, seq, copy, body, mac]``. Everything public is importable from this package, e.g.
 ``from netsim.messages import Commit, decode``.
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 from ..errors import MessageError  # noqa: F401  (here too, as before: receivers catch it)
 from .codec import decode, encode, peek_header
 from .framing import MAX_MESSAGE_BYTES
-from .keyfile import load_key
+from .keyring import KEY_FORMAT, Keyring, Party, draw_secret, load_keyring, party_file, write_party_files
 from .kinds import (
                     BROADCAST,
                     COORDINATOR,
@@ -50,7 +50,7 @@ from .kinds import (
                     Telemetry,
                     register,
 )
-from .mac import MAC_BYTES, open_stats, seal_stats, sign, verify
+from .mac import MAC_BYTES, open_stats, resign, seal_stats, sign, verify
 from .schema import MAX_ARRAY_ELEMENTS, MAX_SEQ, Array, Bool, Float, Int, Spec, Str, spec
 
 __all__ = [
@@ -98,6 +98,13 @@ __all__ = [
     "decode",
     "peek_header",
     "sign",
+    "resign",
     "verify",
-    "load_key",
+    "KEY_FORMAT",
+    "Keyring",
+    "Party",
+    "draw_secret",
+    "load_keyring",
+    "party_file",
+    "write_party_files",
 ]

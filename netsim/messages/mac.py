@@ -1,10 +1,10 @@
 """Message authentication: HMAC-SHA256 over the canonical encoding, and the signed statistics.
 
 A message's ``mac`` (the envelope's last item) is nil, or a 32-byte HMAC-SHA256 under the
-mission key over the *canonical encoding*: the same bytes with ``mac`` nil. Because it is the
+sender's key over the *canonical encoding*: the same bytes with ``mac`` nil. Because it is the
 last item, signing replaces the final ``0xc0`` (nil) by ``0xc4 0x20 <32 bytes>``, and
-verifying needs no re-encoding. The netsim's statistics reply is signed with the same key
-under a context string of its own (:func:`seal_stats`, :func:`open_stats`).
+verifying needs no re-encoding. The netsim's statistics reply is signed with the
+coordinator's key under a context string of its own (:func:`seal_stats`, :func:`open_stats`).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 from ..errors import MessageError
 from .framing import MAC_ITEM, check_size, unpack
 
-__all__ = ["MAC_BYTES", "MAC_OVERHEAD", "sign_canonical", "sign", "verify", "seal_stats",
+__all__ = ["MAC_BYTES", "MAC_OVERHEAD", "sign_canonical", "sign", "resign", "verify", "seal_stats",
            "open_stats"]
 
 MAC_BYTES = 32
@@ -69,6 +69,12 @@ def sign(msg_bytes: bytes, key: bytes) -> bytes:
     else:
         raise MessageError("sign: not an encoded message", "malformed")
     return sign_canonical(canonical, key)
+
+
+def resign(data: bytes, key: bytes) -> bytes:
+    """``data``, a signed encoding (one that :func:`verify` accepted under some key), signed
+    with ``key`` instead: the netsim re-signs each delivery for its recipient."""
+    return data[:-MAC_BYTES] + _mac(key, data[:-MAC_BYTES - 2] + _NIL)
 
 
 def verify(data: bytes, key: bytes) -> bool:

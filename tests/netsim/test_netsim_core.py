@@ -13,16 +13,16 @@ from netsim.linkmodel import LinkModel
 pytestmark = pytest.mark.unit
 
 MISSION = "reuse"
-KEY = bytes(range(32))
+KEYS = m.Keyring.from_secret(bytes(range(32)), m.Party.NETSIM, 3)
 
 
 def _stage(stage: int, positions: list[float]) -> bytes:
     pos = np.asarray(positions, dtype=np.float64)[:, None]
-    return m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=stage, positions=pos), KEY)
+    return m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=stage, positions=pos), KEYS.coordinator_key())
 
 
 def _ack(src: int, dst: int, stage: int, seq: int) -> bytes:
-    return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq, acked_seq=0), KEY)
+    return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq, acked_seq=0), KEYS.agent_key(src))
 
 
 def _fly(core: NetsimCore, t0: float, spread: float) -> None:
@@ -37,7 +37,7 @@ def _fly(core: NetsimCore, t0: float, spread: float) -> None:
 
 def _core() -> NetsimCore:
     schedule = FaultSchedule((fault_from_dict({"kind": "loss", "p": 0.5}, "fault[0]", 3),))
-    return NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", schedule, seed=7), KEY)
+    return NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", schedule, seed=7), KEYS)
 
 
 def test_every_mission_reports_what_a_fresh_netsim_would() -> None:
@@ -60,7 +60,7 @@ def test_the_second_mission_does_not_route_with_the_first_ones_positions() -> No
 
 def test_a_first_stage_message_that_overtakes_its_start_waits_for_the_positions() -> None:
     # Agents that came up before the netsim: none of their positions reached it.
-    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", None, seed=7), KEY)
+    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral", None, seed=7), KEYS)
     assert core.on_radio(0, _ack(0, 1, 0, 0), 0.1) == []  # held, not dropped for range
     assert core.stats()["totals"]["dropped_range"] == 0
     core.on_stage(_stage(0, [0.0, 2.0, 4.0]), 0.2)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -23,7 +24,13 @@ MISSION = "mem"
 LAT = 1e-4
 
 
-def ack(src, dst, stage=0, seq=0, key=None):
+_SEQ = itertools.count()
+
+
+def ack(src, dst, stage=0, seq=None, key=None):
+    """An Ack from ``src`` to ``dst``: a new transmission (sequence number) unless ``seq`` is
+    given (the netsim routes each transmission once)."""
+    seq = next(_SEQ) if seq is None else seq
     return m.encode(m.Ack(mission=MISSION, sender=src, recipient=dst, stage=stage, seq=seq,
                           acked_seq=seq), key)
 
@@ -35,9 +42,9 @@ def telemetry(i, x, key=None):
 class Team:
     """N agents and a coordinator on one network, recording every delivery."""
 
-    def __init__(self, positions, comm_range=1.5, faults=(), seed=0, key=None, link=None):
+    def __init__(self, positions, comm_range=1.5, faults=(), seed=0, keys=None, link=None):
         self.net = MemoryNetwork(MISSION, len(positions), comm_range, "lateral",
-                                 FaultSchedule(tuple(faults)), seed, LAT, key, link)
+                                 FaultSchedule(tuple(faults)), seed, LAT, keys, link)
         self.log: list[tuple[float, str, int, str, bytes]] = []
         self.peers: list[tuple[str, str, int, bool]] = []
         self.agents = [self.net.attach(Node.agent(i), self._h("agent", i), self._p(f"a{i}"))
@@ -45,7 +52,7 @@ class Team:
         self.coord = self.net.attach(Node.coordinator(), self._h("coordinator", 0),
                                      self._p("c"))
         for i, x in enumerate(positions):
-            self.agents[i].publish("telemetry", telemetry(i, x, key))
+            self.agents[i].publish("telemetry", telemetry(i, x, keys and keys.agent_key(i)))
         self.net.run_until_idle()
 
     def start(self, stage=0, deadline_s=1.0, key=None):
@@ -230,21 +237,28 @@ def test_liveliness_timers_and_close():
 
 
 def test_netsim_rejections_and_authentication():
-    key = b"k" * 32
-    t = Team([0, 1], comm_range=10, key=key)
-    t.agents[0].send_radio(1, ack(0, 1))          # unsigned: rejected by the netsim
-    t.agents[0].send_radio(1, ack(0, 1, key=key))  # signed: delivered
+    keys = m.Keyring.from_secret(b"k" * 32, m.Party.NETSIM, 2)
+    t = Team([0, 1], comm_range=10, keys=keys)
+    t.agents[0].send_radio(1, ack(0, 1))  # unsigned: refused by the netsim
+    t.agents[0].send_radio(1, ack(0, 1, key=keys.agent_key(0)))  # signed by agent 0: delivered
     t.net.run_until_idle()
-    assert len(t.radio()) == 1
+    [(dst, delivered)] = t.radio()
+    assert dst == 1 and delivered.sender == 0
+    # Re-signed for its recipient: what agent 1 verifies, and no longer agent 0's MAC.
+    [payload] = [p for _, _, _, ch, p in t.log if ch == "radio"]
+    agent1 = m.Keyring.from_secret(b"k" * 32, m.Party.AGENT, 2, 1)
+    assert m.verify(payload, agent1.delivery_key(1)) and not m.verify(payload, keys.agent_key(0))
     core = t.net.core
-    assert core.on_radio(0, b"\x93garbage", 0.0) == []
-    assert core.on_radio(1, ack(0, 1, key=key), 0.0) == []  # published on another's tx key
-    other = m.encode(m.Ack(mission="other", sender=0, recipient=1, acked_seq=0), key)
+    assert core.on_radio(0, b"\x93garbage", 0.0) == []  # refused before decoding
+    assert core.on_radio(1, ack(0, 1, key=keys.agent_key(0)), 0.0) == []  # on agent 1's key: not its MAC
+    assert core.on_radio(1, ack(1, 0, key=keys.agent_key(0)), 0.0) == []  # agent 0 signing as agent 1
+    other = m.encode(m.Ack(mission="other", sender=0, recipient=1, acked_seq=0), keys.agent_key(0))
     assert core.on_radio(0, other, 0.0) == []
     t.agents[0].publish("telemetry", telemetry(0, 7.0))  # unsigned: position unchanged
     t.net.run_until_idle()
     s = t.net.stats()
-    assert s["rejected"] == {"mac": 2, "malformed": 1, "mission": 1, "sender_mismatch": 1}
+    assert s["rejected"] == {"mac": 5, "mission": 1}
+    assert s["refused_by_sender"] == {"0": 3, "1": 2}
     assert s["authenticated"] and s["positions"]["0"] == [0.0, 0.0]
 
 
@@ -291,19 +305,20 @@ def test_chain_round_trips_every_stage():
     n, stages = 7, 100
     t = Team(list(range(n)), comm_range=1.0)
     agents, coord = t.agents, t.coord
-    msgs = [[ack(a, b, 0, 0) for b in range(n)] for a in range(n)]
+    msgs = [[[ack(a, b, 0, k) for b in range(n)] for a in range(n)] for k in range(stages)]
+    stage = [0]
 
     def on_agent(i):
         def h(ch, p):
             if ch == "stage":
                 if i == 0:
-                    agents[0].send_radio(1, msgs[0][1])
+                    agents[0].send_radio(1, msgs[stage[0]][0][1])
             else:
                 src = m.peek_header(p).sender
                 if src == i - 1 and i < n - 1:
-                    agents[i].send_radio(i + 1, msgs[i][i + 1])
+                    agents[i].send_radio(i + 1, msgs[stage[0]][i][i + 1])
                 elif (src == i - 1 and i == n - 1) or (src == i + 1 and i > 0):
-                    agents[i].send_radio(i - 1, msgs[i][i - 1])
+                    agents[i].send_radio(i - 1, msgs[stage[0]][i][i - 1])
         return h
 
     for i, a in enumerate(agents):
@@ -311,6 +326,7 @@ def test_chain_round_trips_every_stage():
     stage_msgs = [m.encode(m.StageStart(mission=MISSION, sender=m.COORDINATOR, stage=k,
                                         deadline_s=1.0)) for k in range(stages)]
     for k in range(stages):
+        stage[0] = k
         before = t.net.stats()["totals"]["delivered"]
         coord.publish("stage", stage_msgs[k])
         t.net.run_until_idle()

@@ -30,6 +30,7 @@ from planners import LatticeSpec
 __all__ = [
     "KEY",
     "WRONG_KEY",
+    "one_key",
     "MISSION",
     "FakeTimer",
     "FakeTransport",
@@ -47,6 +48,18 @@ __all__ = [
 KEY = bytes(range(32))
 WRONG_KEY = bytes(range(1, 33))
 MISSION = "sec"
+
+
+def one_key(party: m.Party, n: int, agent: int | None = None, key: bytes = KEY) -> m.Keyring:
+    """A keyring of ``party`` in which every key is ``key``: for tests of what an authentic
+    message does to its receiver, where which key signed it does not matter (the keys' own
+    separation is tested apart)."""
+    every = dict.fromkeys(range(n), key)
+    if party is m.Party.AGENT:
+        assert agent is not None
+        return m.Keyring(party, n, agent, agents={agent: key}, deliveries={agent: key}, control=key)
+    return m.Keyring(party, n, agents=every, deliveries=every, control=key, coordinator=key,
+                     netsim=key if party is m.Party.NETSIM else None)
 
 
 def total(counter: Any) -> int:
@@ -189,7 +202,7 @@ def make_agent(index: int = 1, key: bytes | None = KEY) -> Team:
     world = LatticeWorld(SPEC, LatticeSensor(_field(), 0, SPEC))
     proto = AgentProtocol(index=index, n_agents=len(POSITIONS), algorithm="optimal", world=world,
                           position=np.array([float(POSITIONS[index])]), mission=MISSION)
-    runner = AgentRunner(proto, key=key)
+    runner = AgentRunner(proto, keys=None if key is None else one_key(m.Party.AGENT, len(POSITIONS), index, key))
     tr = FakeTransport(MISSION, Node.agent(index))
     runner.bind(tr)
     runner.hello()

@@ -26,6 +26,7 @@ from _scale import examples
 from _security_harness import (
     AGENT_INBOUND_KINDS,
     KEY,
+    one_key,
     MISSION,
     POSITIONS,
     SPEC,
@@ -290,7 +291,7 @@ N = 4
 
 
 def _core(metric: str = "lateral", key: bytes | None = KEY) -> NetsimCore:
-    core = NetsimCore(MISSION, LinkModel(N, 3.0, metric), key)
+    core = NetsimCore(MISSION, LinkModel(N, 3.0, metric), None if key is None else one_key(m.Party.NETSIM, N, key=key))
     for i in range(N):
         assert core.on_telemetry(i, m.encode(m.Telemetry(
             mission=MISSION, sender=i, position=np.array([2.0 * i, 0.0])), key)) is not None
@@ -314,15 +315,15 @@ def test_netsim_on_radio_never_raises_and_counts(metric: str, inputs: list) -> N
     core = _core(metric)
     for tx, payload, t in inputs:
         sent = core.link.stats()["totals"]["sent"]
-        before = total(core.rejected)
+        before = total(core.refused())
         out = core.on_radio(tx, payload, t)
         routed = core.link.stats()["totals"]["sent"] - sent
         if out or routed:
-            assert total(core.rejected) == before
+            assert total(core.refused()) == before
             # the netsim only peeks: a body the agent will refuse may pass, a bad MAC may not
             assert m.verify(payload, KEY), "routed an unauthenticated message"
         else:  # refused: counted exactly once, and never delivered
-            assert total(core.rejected) == before + 1
+            assert total(core.refused()) == before + 1
         for delay, dst in out:
             assert math.isfinite(delay) and delay >= 0 and 0 <= dst < N and dst != tx
 
@@ -350,9 +351,9 @@ def test_netsim_on_telemetry_then_routing_never_raises(metric: str, telemetry: l
     sender or key, huge stages), then routing: nothing raises, refusals are counted."""
     core = _core(metric)
     for tx, payload in telemetry:
-        before = total(core.rejected)
+        before = total(core.refused())
         if core.on_telemetry(tx, payload) is None:
-            assert total(core.rejected) == before + 1
+            assert total(core.refused()) == before + 1
     for src, dst, stage in sends:
         if src != dst:
             core.on_radio(src, _ok_radio(src, dst, stage), float(stage))
@@ -361,12 +362,12 @@ def test_netsim_on_telemetry_then_routing_never_raises(metric: str, telemetry: l
 def test_repro_euclidean_dimension_mismatch() -> None:
     """Fixed: two authentic telemetries of different dimensions made LinkModel.distance raise
     NetsimError out of on_radio (the relay's catch-all hid it as ``internal_error``)."""
-    core = NetsimCore(MISSION, LinkModel(2, 3.0, "euclidean"), KEY)
+    core = NetsimCore(MISSION, LinkModel(2, 3.0, "euclidean"), one_key(m.Party.NETSIM, 2))
     core.on_telemetry(0, m.encode(m.Telemetry(mission=MISSION, sender=0, position=np.array([0.0, 0.0])), KEY))
-    before = total(core.rejected)
+    before = total(core.refused())
     core.on_telemetry(1, m.encode(m.Telemetry(mission=MISSION, sender=1, position=np.array([1.0])), KEY))
     core.on_radio(0, _ok_radio(0, 1), 0.0)
-    assert total(core.rejected) >= before + 1
+    assert total(core.refused()) >= before + 1
 
 
 _json_leaf = st.one_of(st.none(), st.booleans(), st.integers(-5, 10), st.floats(allow_nan=True),
@@ -397,9 +398,9 @@ def test_netsim_on_fault_never_raises_and_counts(commands: list) -> None:
     for action, argument, key, mission in commands:
         payload = m.encode(m.FaultCommand(mission=mission, sender=m.COORDINATOR, action=action,
                                           argument=argument[:4096]), key)
-        before = total(core.rejected)
+        before = total(core.refused())
         err = core.on_fault(payload, 1.0)
-        assert (err is None) == (total(core.rejected) == before)
+        assert (err is None) == (total(core.refused()) == before)
         if key is not KEY or mission != MISSION:
             assert err is not None
         # routing still works after whatever was accepted
@@ -423,7 +424,8 @@ def test_netsim_on_stage_never_raises(payloads: list) -> None:
 
 def _clock() -> tuple[StageClock, FakeTransport]:
     world = LatticeTeam.of(SPEC, np.zeros((3 + SPEC.lookahead + 1, 40)), 0, np.array(POSITIONS), stages=3)
-    clock = StageClock(mission=MISSION, stages=3, world=world, budget_s=1.0, grace_s=0.5, key=KEY)
+    clock = StageClock(mission=MISSION, stages=3, world=world, budget_s=1.0, grace_s=0.5,
+                       keys=one_key(m.Party.COORDINATOR, world.n_vehicles))
     tr = FakeTransport(MISSION, Node.coordinator())
     clock.bind(tr)
     clock.start()
