@@ -29,8 +29,10 @@ from netsim.stdin_watch import watch_stdin
 from netsim.transport import Node
 from planners import ProblemError
 from scenario import ScenarioError, load_scenario
+from scenario.memory import DEFAULT_FRACTION, check_memory, memory_limit, out_of_memory_message, size_argument
 from scenario.world import team_world
 
+from .memory import agent_need
 from .protocol import AgentProtocol
 from .recording import agent_recorder
 from .runner import AgentRunner
@@ -63,6 +65,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record-dir", metavar="DIR",
                    help="record what this agent knows into DIR/agent-N-PID.rrd (the coordinator merges it)")
     p.add_argument("--recording-id", metavar="ID", help="with --record-dir: the coordinator's recording id")
+    p.add_argument("--max-memory", type=size_argument, metavar="SIZE",
+                   help="refuse to join if this UAV's planning would need more memory than SIZE (2G, 512M, bytes; "
+                        f"default: {int(DEFAULT_FRACTION * 100)} %% of the memory available)")
     p.add_argument("--coordinator-grace", type=float, default=COORDINATOR_GRACE_S, metavar="SECONDS",
                    help="how long the coordinator may be out of sight, the router in reach, before this agent gives up "
                         "(default: %(default)s; cut off from the router too: ten times that)")
@@ -74,12 +79,18 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         team = team_world(load_scenario(args.scenario, stages=args.stages))
+        team.check_agent(args.index)
+        need = agent_need(team, args.index, pairs="mapped" if args.pair_cache else "built")
+        check_memory(need, memory_limit(args.max_memory))
         world = own_world(team, args.index)
         key = load_key(args.key_file)
         if args.pair_cache:
             team.load_precomputed(args.pair_cache)
     except (ScenarioError, NetsimError, ProblemError, OSError) as exc:
         print(f"coopsearch agent: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError as exc:
+        print(f"coopsearch agent: error: {out_of_memory_message(exc)}", file=sys.stderr)
         return 2
     n, position = team.n_vehicles, np.array(team.starts[args.index])
     proto = AgentProtocol(
@@ -148,6 +159,9 @@ def run(args: argparse.Namespace) -> int:
                 watch_stdin(stop)
             runner.hello()
             transport.run(until=finished)
+    except MemoryError as exc:
+        print(f"coopsearch agent {args.index}: error: {out_of_memory_message(exc)}", file=sys.stderr)
+        return 2
     finally:
         if recorder is not None:
             recorder.close()

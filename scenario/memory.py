@@ -9,6 +9,7 @@ under this process's cgroup memory limits, v2 or v1, where any is set).
 
 from __future__ import annotations
 
+import argparse
 import os
 import re
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ __all__ = [
     "MemoryLimit",
     "MemoryLimitError",
     "parse_size",
+    "size_argument",
     "format_size",
     "meminfo_available",
     "cgroup_headroom",
@@ -90,6 +92,14 @@ def parse_size(text: str) -> int:
     if value < 1:
         raise ValueError(f"expected a size of at least one byte, got {text!r}")
     return value
+
+
+def size_argument(text: str) -> int:
+    """:func:`parse_size` as an ``argparse`` type (``--max-memory SIZE``)."""
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def format_size(n: int | float) -> str:

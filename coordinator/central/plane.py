@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -295,6 +295,7 @@ def simulate_plane(
     *,
     candidates: Sequence[VehicleCandidates] | None = None,
     fallback: bool = True,
+    check_problem: Callable[[ChainProblem], None] | None = None,
 ) -> PlaneResult:
     """Plan a plane scenario with one algorithm (L = 1: one decision = the whole path).
 
@@ -309,6 +310,9 @@ def simulate_plane(
         If a heuristic (:data:`HEURISTICS`) finds no feasible plan, use the exact
         optimum instead and record ``plan.fallback = "optimal"`` (as the lattice
         simulation does).  With False it raises instead.
+    check_problem : callable, optional
+        Called with the chain problem before it is planned; may refuse it by raising (the
+        memory check of the brute force, whose partial plans depend on the feasible pairs).
 
     Returns
     -------
@@ -346,6 +350,8 @@ def simulate_plane(
         raise ScenarioError(f"{len(cands)} candidate sets for {world.n_vehicles} UAVs", key="candidates")
     t1 = time.perf_counter()
     problem = plane_problem(world, cands)
+    if check_problem is not None:
+        check_problem(problem)
     t2 = time.perf_counter()
     plan = _solve(problem, algorithm, fallback)
     t3 = time.perf_counter()

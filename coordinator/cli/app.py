@@ -12,8 +12,9 @@ add the module's dotted name to :data:`COMMAND_MODULES`. ``run`` raises
 :class:`~coordinator.errors.CoordinatorError` subclasses for bad input or infeasibility;
 :func:`main` turns them into one line on stderr and the class's exit status.
 
-Exit statuses: 0 success, 2 bad input (including bad command lines), 3 no feasible plan,
-130 interrupted (Ctrl-C), 1 any other refusal by the coordinator.
+Exit statuses: 0 success, 2 bad input (including bad command lines, and planning that would need
+more memory than ``--max-memory``, or ran out of it), 3 no feasible plan, 130 interrupted
+(Ctrl-C), 1 any other refusal by the coordinator.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from coordinator.recording.target import RecordTarget, add_record_arguments, rec
 from planners import ALGORITHMS, InfeasibleError
 from scenario import Scenario, load_builtin_scenario, load_scenario
 from scenario.errors import ScenarioError
+from scenario.memory import DEFAULT_FRACTION, check_memory, memory_limit, out_of_memory_message, size_argument
 from scenario.outputs import check_writable
 from scenario.problems import load_problem, solve
 
@@ -46,6 +48,7 @@ __all__ = [
     "main",
     "positive_int",
     "add_algorithm_argument",
+    "add_max_memory_argument",
     "add_json_argument",
     "add_figure_argument",
     "DEMO_ALGORITHMS",
@@ -135,6 +138,13 @@ def positive_int(text: str) -> int:
     return value
 
 
+def add_max_memory_argument(parser: argparse.ArgumentParser) -> None:
+    """``--max-memory SIZE``: the most the command's planning may need (checked before it plans)."""
+    parser.add_argument("--max-memory", type=size_argument, metavar="SIZE",
+                        help="refuse to plan if planning would need more memory than SIZE (2G, 512M, bytes; "
+                             f"default: {int(DEFAULT_FRACTION * 100)} %% of the memory available)")
+
+
 def add_algorithm_argument(parser: argparse.ArgumentParser, choices: Sequence[str] = ALGORITHMS) -> None:
     """``--algorithm`` with the planners' names (default ``optimal``)."""
     parser.add_argument(
@@ -165,6 +175,7 @@ def _write_figure(report: dict, path: str | None) -> None:
 def _configure_plan(p: argparse.ArgumentParser) -> None:
     p.add_argument("problem", metavar="PROBLEM.json", help="a lattice or candidates problem (docs/formats.md)")
     add_algorithm_argument(p)
+    add_max_memory_argument(p)
     add_json_argument(p)
 
 
@@ -175,6 +186,7 @@ def _configure_simulate(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--export-problem", metavar="FILE", help="plane scenarios: also write the candidates problem solved"
     )
+    add_max_memory_argument(p)
     add_record_arguments(p, agents=False)
     add_json_argument(p)
     add_figure_argument(p)
@@ -184,11 +196,15 @@ def _configure_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stages", type=positive_int, metavar="K", help="stages to fly (default: the scenario's)")
     p.add_argument("--central-only", action="store_true",
                    help="skip the distributed run (one process per UAV over Zenoh)")
+    add_max_memory_argument(p)
     add_json_argument(p)
 
 
 def _run_plan(args: argparse.Namespace) -> int:
+    from coordinator.memory import plan_need
+
     problem = load_problem(args.problem)
+    check_memory(plan_need(problem, args.algorithm), memory_limit(args.max_memory))
     plan = solve(problem, args.algorithm)
     print(output.dumps(output.plan_json(plan, problem)) if args.json else output.format_plan(plan, problem))
     return 0
@@ -224,13 +240,22 @@ def _simulate_lattice(scenario: Scenario, algorithm: str, *, json_out: bool, lab
 def _simulate_plane(scenario: Scenario, args: argparse.Namespace) -> int:
     # Imported here: the plane world pulls in scipy and networkx, which lattice runs never need.
     from coordinator.central.plane import format_plane, simulate_plane, write_problem
-    from scenario.world import load_plane_world
+    from coordinator.memory import candidates_need, team_need
+    from planners import ChainProblem
+    from scenario.world import PlaneTeam, load_plane_world
 
     if args.stages is not None:
         raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
     target = record_target(args, "coopsearch-simulate.rrd")
-    world = load_plane_world(scenario)
-    result = simulate_plane(world, args.algorithm)
+    team = PlaneTeam.of(load_plane_world(scenario), source=scenario.source)
+    limit = memory_limit(args.max_memory)
+    check_memory(team_need(team, args.algorithm, 1), limit)
+
+    def check_problem(problem: ChainProblem) -> None:
+        check_memory(candidates_need(problem, args.algorithm), limit)
+
+    world = team.plane
+    result = simulate_plane(world, args.algorithm, check_problem=check_problem)
     if target is not None:
         from coordinator.recording.session import SimulationRecording
 
@@ -250,6 +275,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
         return _simulate_plane(scenario, args)
     if args.export_problem:
         raise ScenarioError("only plane scenarios export a problem", source="command line", key="--export-problem")
+    from coordinator.memory import simulate_need
+
+    check_memory(simulate_need(scenario, args.algorithm), memory_limit(args.max_memory))
     result = _simulate_lattice(scenario, args.algorithm, json_out=args.json,
                                record=record_target(args, "coopsearch-simulate.rrd"))
     print(output.dumps(result.to_json()) if args.json else output.format_simulation(result, scenario))
@@ -258,7 +286,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
+    from coordinator.memory import mission_need, simulate_need
+
     scenario = load_builtin_scenario(DEMO_SCENARIO, stages=args.stages)
+    limit = memory_limit(args.max_memory)
+    for alg in DEMO_ALGORITHMS:
+        check_memory(simulate_need(scenario, alg), limit)
+        if not args.central_only:
+            check_memory(mission_need(scenario, alg), limit)
     results = {
         alg: _simulate_lattice(scenario, alg, json_out=args.json, label=f"demo {alg:<12}") for alg in DEMO_ALGORITHMS
     }
@@ -355,6 +390,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CoordinatorError as exc:
         _fail("error", str(exc))
         return exc.exit_status
+    except MemoryError as exc:  # what the estimate did not foresee, or a limit below it (ulimit -v)
+        _fail("error", out_of_memory_message(exc))
+        return 2
     except KeyboardInterrupt:
         print("\ncoopsearch: interrupted", file=sys.stderr)
         return 130

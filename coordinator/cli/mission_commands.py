@@ -9,13 +9,13 @@ import argparse
 import sys
 from typing import TYPE_CHECKING
 
-from coordinator.cli.app import Command, add_figure_argument, add_json_argument, positive_int
+from coordinator.cli.app import Command, add_figure_argument, add_json_argument, add_max_memory_argument, positive_int
 from coordinator.errors import CoordinatorError
 from coordinator.mission.docker_engine import DEFAULT_IMAGE
 from coordinator.mission.team import Runtime
 from coordinator.recording.target import add_record_arguments, record_target
 from netsim.messages import PROTOCOL_ALGORITHMS
-from scenario import ScenarioError, load_scenario
+from scenario import Scenario, ScenarioError, load_scenario
 from scenario.outputs import check_writable
 
 if TYPE_CHECKING:
@@ -45,6 +45,7 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--key-file", metavar="PATH", help="with --no-spawn: the mission HMAC key file (mode 0600)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--report", metavar="FILE.json", help="also write the JSON report (as --json prints it) to FILE")
+    add_max_memory_argument(p)
     add_record_arguments(p, agents=True)
     add_json_argument(p)
     add_figure_argument(p)
@@ -92,6 +93,7 @@ def _run_mission(args: argparse.Namespace) -> int:
     _positive("--deadline", args.deadline)
     scenario = load_scenario(args.scenario, stages=args.stages)
     team = mission_team(args)
+    _check_memory(scenario, args)
     for flag, path in (("--report", args.report), ("--figure", args.figure)):
         if path:
             check_writable(path, flag)
@@ -128,6 +130,16 @@ def _run_mission(args: argparse.Namespace) -> int:
 
         write_figure(result.to_json(), args.figure)
     return 0
+
+
+def _check_memory(scenario: Scenario, args: argparse.Namespace) -> None:
+    """Refuse, before anything starts, a mission whose planning on this machine would not fit ``--max-memory``."""
+    from coordinator.memory import mission_need
+    from scenario.memory import check_memory, memory_limit
+
+    in_process = args.in_memory or Runtime(args.runtime) is Runtime.MEMORY
+    need = mission_need(scenario, args.algorithm, spawn=not args.no_spawn, in_process=in_process, stages=args.stages)
+    check_memory(need, memory_limit(args.max_memory))
 
 
 def _write_report(path: str, text: str) -> None:

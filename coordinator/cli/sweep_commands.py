@@ -7,12 +7,15 @@ and matplotlib are imported only when these commands run.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from coordinator.cli.app import Command, add_json_argument, positive_int
 from scenario import ScenarioError
+from scenario.memory import DEFAULT_FRACTION, memory_limit, size_argument
 from scenario.outputs import check_writable
 
 __all__ = ["COMMANDS"]
@@ -31,6 +34,10 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
                    help="how long the scheduler may take to answer (default: %(default)s)")
     p.add_argument("--resume", action="store_true", help="go on with the sweep in DIR: skip the runs it finished")
     p.add_argument("--plot", metavar="FIG.png", help="also draw the sweep's figure (as sweep-plot does)")
+    p.add_argument("--max-memory", type=size_argument, metavar="SIZE",
+                   help="the most one run's planning may need (2G, 512M, bytes); a run above it is a row with its "
+                        f"error (default: {int(DEFAULT_FRACTION * 100)} %% of the memory available, shared by the "
+                        "runs at once; with --scheduler, that of each worker's machine)")
     add_json_argument(p)
 
 
@@ -50,6 +57,10 @@ def _run_sweep(args: argparse.Namespace) -> int:
         check_writable(args.plot, "--plot")
     experiment = load_experiment(args.experiment)
     specs = experiment.runs()
+    at_once = 1 if args.no_dask else (args.workers or os.cpu_count() or 1)
+    if args.max_memory is not None or args.scheduler is None:
+        limit = memory_limit(args.max_memory, sharers=at_once)
+        specs = [replace(s, memory=limit) for s in specs]
     out = Path(args.out)
     engine = LoopEngine() if args.no_dask else DaskEngine(workers=args.workers, scheduler=args.scheduler,
                                                              connect_timeout_s=args.scheduler_timeout)

@@ -9,7 +9,8 @@ package. :func:`fly_run` is the public entry point: it flies exactly what
 flies, with ``SCENARIO`` the spec's scenario and ``F`` its :meth:`RunSpec.faults_toml` (a
 ``loss`` fault of probability ``loss`` for the whole mission, and crashes and link cuts drawn
 from the seed at the given rates, all on stage boundaries), and returns the row: the axis values
-and the outcome (:data:`ROW_COLUMNS`). A run that fails is a row with its ``error``.
+and the outcome (:data:`ROW_COLUMNS`). A run that fails is a row with its ``error``, and so is
+one whose planning would need more memory than it may take (checked before it flies).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from coordinator.mission.team import Runtime
+from scenario.memory import MemoryLimit
 
 __all__ = ["Runtime", "RunSpec", "fly_run", "AXIS_COLUMNS", "OUTCOME_COLUMNS", "ROW_COLUMNS", "CRASH_STAGES"]
 
@@ -66,6 +68,9 @@ class RunSpec:
         Its place in the experiment's order (the table's row order).
     key : str
         A hash of everything above but ``index``: the row's identity for ``--resume``.
+    memory : MemoryLimit, optional
+        The most the run's planning may take on its machine (default: what
+        :func:`scenario.memory.memory_limit` allows there); not part of ``key``.
     """
 
     scenario_toml: str
@@ -81,6 +86,7 @@ class RunSpec:
     comm_range: float
     index: int
     key: str
+    memory: MemoryLimit | None = None
 
     @classmethod
     def of(cls, scenario: Mapping[str, Any], *, algorithm: str, seed: int, loss: float, crash_rate: float,
@@ -178,8 +184,10 @@ def _team(runtime: Runtime, algorithm: str) -> Any:
 
 def fly_run(spec: RunSpec) -> dict[str, Any]:
     """Fly one run (see the module docstring) and return its row; never raises for the run's own failure."""
+    from coordinator.memory import mission_need
     from coordinator.mission import run_mission
     from scenario import load_scenario
+    from scenario.memory import check_memory, memory_limit
 
     row: dict[str, Any] = {**spec.axis_values(), **dict.fromkeys(OUTCOME_COLUMNS)}
     row.update(key=spec.key, index=spec.index, version=_version())
@@ -193,7 +201,10 @@ def fly_run(spec: RunSpec) -> dict[str, Any]:
             if faults is not None:
                 faults_path = Path(tmp) / "faults.toml"
                 faults_path.write_text(faults, encoding="utf-8")
-            report = run_mission(load_scenario(scenario_path), spec.algorithm, team=_team(spec.runtime, spec.algorithm),
+            scenario = load_scenario(scenario_path)
+            need = mission_need(scenario, spec.algorithm, in_process=spec.runtime is Runtime.MEMORY)
+            check_memory(need, spec.memory if spec.memory is not None else memory_limit(None))
+            report = run_mission(scenario, spec.algorithm, team=_team(spec.runtime, spec.algorithm),
                                  faults=faults_path, seed=spec.seed)
         row.update(_outcome(report))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row with its error, never the sweep's end
