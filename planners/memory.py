@@ -8,9 +8,8 @@ little high (up to about a sixth), never low. They count numpy's buffers plus
 
 The lattice's large arrays come from the full path enumeration (``|P| = |U|^L`` paths a UAV)
 and from the feasible pairs of two UAVs' paths, which depend only on their spacing
-(:func:`planners.lattice.spacing_pairs`). How many feasible prefix pairs there are after each
-step is counted here without building any (:func:`pair_counts`), and so is the number of
-partial joint plans the brute force holds (a walk over the team's spacings).
+(:func:`planners.lattice.spacing_pairs`); how many pairs, and how many partial joint plans the
+brute force holds, :mod:`planners.counts` counts without building any.
 
 :func:`lattice_plan_bytes` is one :func:`~planners.plan_lattice`; :func:`lattice_run_bytes` a
 receding-horizon run of :func:`~planners.plan_lattice_with_fallback` (the optimum a heuristic
@@ -21,9 +20,7 @@ one :func:`~planners.plan_candidates` on explicit candidate sets.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -31,13 +28,13 @@ import numpy as np
 from .api import ALGORITHMS
 from .candidates import ChainProblem
 from .chain_dp import BRUTE_FORCE_LIMIT
+from .counts import joint_plan_count, pair_counts, spacing_groups
 from .errors import ProblemError
 from .lattice import MAX_LOADED_BYTES, LatticeSpec
 
 __all__ = [
     "PLAN_OVERHEAD",
     "Tally",
-    "pair_counts",
     "pair_set_bytes",
     "pair_build_bytes",
     "pair_files_bytes",
@@ -53,8 +50,6 @@ __all__ = [
 PLAN_OVERHEAD = 256 * 1024
 #: Pair sets :func:`~planners.lattice.spacing_pairs` keeps cached (its ``lru_cache``).
 PAIR_CACHE_SIZE = 256
-#: Largest spacing-state space the brute force's plan count is walked over (beyond it, bounded).
-_MAX_WALK_STATES = 1 << 20
 
 _F = 8  # float64, int64, intp
 Pairs = Literal["built", "mapped", "shared"]
@@ -81,54 +76,7 @@ class Tally:
         self.held -= int(n)
 
 
-# --- the lattice: counts ------------------------------------------------------------------
-
-
-def _band(spec: LatticeSpec) -> tuple[int, int]:
-    """Smallest and largest integer spacing strictly inside the band."""
-    return int(np.floor(spec.min_separation)) + 1, int(np.ceil(spec.max_separation)) - 1
-
-
-def _span(controls: Sequence[int]) -> int:
-    return max(controls) - min(controls)
-
-
-def _differences(controls: tuple[int, ...]) -> tuple[int, np.ndarray]:
-    """``(offset, c)``: ``c[k]`` control pairs ``(a, b)`` change a spacing by ``k - offset``."""
-    u = np.asarray(controls, dtype=np.int64)
-    span = int(u.max() - u.min())
-    used = np.zeros(span + 1)
-    used[u - u.min()] = 1.0
-    return span, np.convolve(used, used[::-1])
-
-
-@lru_cache(maxsize=4096)
-def _edge_counts(controls: tuple[int, ...], lookahead: int, below: int, above: int) -> tuple[int, ...]:
-    """Prefix pair counts of a spacing ``below`` steps above the band's bottom and ``above`` below its top."""
-    offset, diff = _differences(controls)
-    # float64: exact while counts stay below 2^53, that is for any |P| up to 9e7 paths.
-    state = np.zeros(below + above + 1)
-    state[below] = 1.0
-    out = [1]
-    for _ in range(lookahead):
-        state = np.convolve(state, diff)[offset : offset + state.shape[0]]
-        out.append(int(round(float(state.sum()))))
-    return tuple(out)
-
-
-def pair_counts(spec: LatticeSpec, spacing: int) -> tuple[int, ...]:
-    """Feasible prefix pairs of two UAVs ``spacing`` apart after steps ``0 .. L`` (the last: the pair set's size).
-
-    Exact, from a walk over the spacings (a pair's feasibility depends only on the spacing at
-    every step); ``O(L span^2)``, remembered by the distance to the band's edges, beyond which
-    the band does not bind.
-    """
-    lo, hi = _band(spec)
-    if not lo <= spacing <= hi or not spec.min_separation < spacing < spec.max_separation:
-        return (0,) * (spec.lookahead + 1)
-    reach = spec.lookahead * _span(spec.controls) + 1
-    controls = tuple(int(u) for u in spec.controls)
-    return _edge_counts(controls, int(spec.lookahead), min(spacing - lo, reach), min(hi - spacing, reach))
+# --- the lattice: pair sets --------------------------------------------------------------
 
 
 def pair_set_bytes(spec: LatticeSpec, spacing: int) -> int:
@@ -164,21 +112,6 @@ def pair_build_bytes(spec: LatticeSpec, spacing: int) -> int:
     return peak
 
 
-def _spacings(spec: LatticeSpec, field_width: int | None) -> list[tuple[int, int]]:
-    """Spacings a team can have (in the band, and on a field less than its width), as
-    ``(spacing, how many alike)``: deep inside a wide band every spacing has the same pairs."""
-    lo, hi = _band(spec)
-    if field_width is not None:
-        hi = min(hi, int(field_width) - 1)
-    if hi < lo:
-        return []
-    reach = spec.lookahead * _span(spec.controls) + 1
-    if hi - lo + 1 <= 2 * reach + 1:
-        return [(d, 1) for d in range(lo, hi + 1)]
-    edges = [(d, 1) for d in (*range(lo, lo + reach), *range(hi - reach + 1, hi + 1))]
-    return [*edges, (lo + reach, hi - lo + 1 - 2 * reach)]
-
-
 def _pair_cache_peak(spec: LatticeSpec, spacings: Sequence[tuple[int, int]]) -> tuple[int, int]:
     """``(held, peak)`` of building every one of ``spacings`` into the pair cache, one after another.
 
@@ -204,51 +137,7 @@ def _largest_set(spec: LatticeSpec, spacings: Sequence[tuple[int, int]]) -> int:
 
 def pair_files_bytes(spec: LatticeSpec) -> int:
     """What :func:`~planners.lattice.save_spacing_pairs` writes: int32 predecessors and row pointers a spacing."""
-    return sum(m * (4 * pair_counts(spec, d)[-1] + _F * (spec.n_paths + 1)) for d, m in _spacings(spec, None))
-
-
-def _walk_counts(spec: LatticeSpec, n: int, gaps: Sequence[int] | None) -> float | None:
-    """Feasible joint plans of ``n`` UAVs at spacings ``gaps`` (``None``: the most over every start).
-
-    A walk over the team's ``n - 1`` spacings, one step at a time, summing over every control
-    vector one UAV at a time; ``None`` when the state space is too large to walk.
-    """
-    P = float(spec.n_paths)
-    if n == 1:
-        return P
-    controls = np.asarray(spec.controls, dtype=np.int64)
-    reach = spec.lookahead * _span(spec.controls)
-    lo, hi = _band(spec)
-    if gaps is None:
-        if hi - lo > 2 * reach:  # deep inside a wide band nothing binds: every joint plan
-            return P**n
-        axes = [(lo, hi)] * (n - 1)
-    else:
-        axes = [(max(lo, g - reach), min(hi, g + reach)) for g in gaps]
-    sizes = [b - a + 1 for a, b in axes]
-    u = len(controls)
-    if math.prod(sizes) * u > _MAX_WALK_STATES or max(sizes) ** 2 * u * u > _MAX_WALK_STATES:
-        return None
-    # moves[i][g', v, g, w] = 1 when spacing i goes from g to g' as UAV i flies control w and UAV i+1 control v.
-    moves = []
-    for (a, b) in axes:
-        g = np.arange(a, b + 1)
-        change = controls[None, :, None, None] - controls[None, None, None, :]  # v - w
-        moves.append((g[:, None, None, None] == g[None, None, :, None] + change).astype(np.float64))
-    count = np.ones(sizes)
-    for _ in range(spec.lookahead):
-        # From the right: the last UAV's control, then each spacing's old value in turn.
-        last = moves[-1].sum(axis=1)  # (g', g, w): the last UAV's control summed out
-        x = np.tensordot(count, last, axes=([n - 2], [0]))  # (..., g_{n-2}, w)
-        for i in range(n - 3, -1, -1):
-            # Axis i holds spacing i's new value; the last axis is UAV i+1's control.
-            x = np.moveaxis(x, i, -2)  # (..., g'_i, v)
-            x = np.tensordot(x, moves[i], axes=([x.ndim - 2, x.ndim - 1], [0, 1]))  # (..., g_i, w)
-            x = np.moveaxis(x, -2, i)
-        count = x.sum(axis=-1)  # UAV 0's control
-    if gaps is None:
-        return float(count.max())
-    return float(count[tuple(g - a for g, (a, _) in zip(gaps, axes))])
+    return sum(m * (4 * pair_counts(spec, d)[-1] + _F * (spec.n_paths + 1)) for d, m in spacing_groups(spec, None))
 
 
 # --- the lattice: one plan ------------------------------------------------------------
@@ -382,7 +271,7 @@ def _enumerated(t: Tally, spec: LatticeSpec, algorithm: str, n: int, build: Sequ
     elif algorithm == "optimal-naive":
         _naive_dp(t, sizes, spec.lookahead + 1, 1, "lateral")
     elif algorithm == "brute-force":
-        plans = [_walk_counts(spec, m, None if gaps is None else gaps[: m - 1]) for m in range(1, n + 1)]
+        plans = [joint_plan_count(spec, m, None if gaps is None else gaps[: m - 1]) for m in range(1, n + 1)]
         _brute_force(t, sizes, plans, spec.lookahead + 1, 1, "lateral")
     t.drop(held)
     t.drop(_F * P * (spec.lookahead + 3) * n)
@@ -421,7 +310,7 @@ def lattice_plan_bytes(spec: LatticeSpec, algorithm: str, positions: Sequence[in
 def _horizon(t: Tally, spec: LatticeSpec, algorithms: Sequence[str], n: int, field_width: int | None) -> None:
     """Plans at one horizon from stage to stage: the enumeration and every reachable spacing's pair
     set stay cached; each stage builds its candidate sets (the pair sets fill in beside them)."""
-    spacings = _spacings(spec, field_width)
+    spacings = spacing_groups(spec, field_width)
     _offsets(t, spec)
     if any(a not in ("best-leader", "best-paths") for a in algorithms):
         held, peak = _pair_cache_peak(spec, spacings)
@@ -462,7 +351,7 @@ def lattice_agent_bytes(spec: LatticeSpec, *, n_vehicles: int, pairs: Pairs, fie
     pages counted here); ``"shared"`` held by its process for every agent in it (not counted).
     """
     P = spec.n_paths
-    spacings = _spacings(spec, field_width)
+    spacings = spacing_groups(spec, field_width)
     largest = _largest_set(spec, spacings)
     t = Tally()
     _offsets(t, spec)

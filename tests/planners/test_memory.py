@@ -9,6 +9,7 @@ second.
 from __future__ import annotations
 
 import gc
+import itertools
 import tracemalloc
 from collections import OrderedDict
 from collections.abc import Callable
@@ -19,12 +20,12 @@ import pytest
 from planners import FieldWindow, LatticeSpec, explicit_problem, myopic, plan_candidates, plan_lattice, plan_lattice_with_fallback
 from planners import lattice as lattice_module
 from planners.candidates import CandidateSet
+from planners.counts import joint_plan_count, pair_counts
 from planners.memory import (
     PLAN_OVERHEAD,
     lattice_plan_bytes,
     lattice_run_bytes,
     pair_build_bytes,
-    pair_counts,
     pair_set_bytes,
     problem_plan_bytes,
 )
@@ -82,6 +83,28 @@ def test_pair_counts_are_the_pair_sets_sizes(controls: tuple[int, ...], lookahea
     for d in lattice_module.band_spacings(spec):
         assert pair_counts(spec, d)[-1] == lattice_module.spacing_pairs(spec, d).nnz
     assert pair_counts(spec, int(hi) + 3)[-1] == 0
+
+
+@pytest.mark.parametrize(("controls", "lookahead", "lo", "hi", "gaps"), [
+    ((-2, -1, 0, 1, 2), 3, 1, 5, [3, 3]), ((-2, -1, 0, 1, 2), 2, 1, 5, [2, 4, 3]), ((-1, 0, 1), 3, 1, 6, [2, 5, 3, 4]),
+    ((0, 1, 3), 3, 1, 4, [2, 3]),
+])
+def test_joint_plans_are_counted_as_enumerated(controls: tuple[int, ...], lookahead: int, lo: float, hi: float,
+                                               gaps: list[int]) -> None:
+    """Chained through the pair sets: how many feasible joint plans end at each path of the last UAV."""
+    spec = LatticeSpec(controls, lookahead, lo, hi)
+
+    def through_pairs(team_gaps: list[int] | tuple[int, ...]) -> float:
+        count = np.ones(spec.n_paths)
+        for g in team_gaps:
+            ps = lattice_module.spacing_pairs(spec, g)
+            count = np.bincount(ps.succ, weights=count[ps.pred], minlength=spec.n_paths)
+        return float(count.sum())
+
+    assert joint_plan_count(spec, len(gaps) + 1, gaps) == through_pairs(gaps)
+    spacings = lattice_module.band_spacings(spec)
+    most = max(through_pairs(g) for g in itertools.product(spacings, repeat=len(gaps)))
+    assert joint_plan_count(spec, len(gaps) + 1, None) == most
 
 
 @pytest.mark.parametrize(("lookahead", "spacing", "hi"), [(5, 3, 5), (4, 2, 5), (4, 15, 30)])
