@@ -23,6 +23,7 @@ other top-level table, and any unknown key in any table, is an error naming it.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -262,9 +263,14 @@ def _team(top: Table) -> Team:
     t = top.table("team")
     t.reject_unknown(("positions", "min_separation", "max_separation", "comm_range"))
     positions = t.integers("positions")
-    lo = t.number("min_separation")
+    lo = t.number("min_separation", minimum=0)
     hi = t.number("max_separation")
     comm = t.number("comm_range", hi, positive=True)
+    # Lattice spacings are integers strictly above min_separation: the closest two UAVs can fly.
+    closest = math.floor(lo) + 1
+    if comm < closest:
+        raise t.error("comm_range", f"{comm:g} is below {closest}, the closest two UAVs can fly (spacing > "
+                                    f"min_separation {lo:g}): no link could ever be up")
     return Team(positions, lo, hi, comm)
 
 

@@ -138,7 +138,7 @@ def _lattice(top: Table) -> LatticeProblem:
     controls = top.integers("controls", (-2, -1, 0, 1, 2))
     lookahead = top.integer("lookahead", 5, minimum=1)
     check_lattice_size(top, controls, lookahead)
-    lo, hi = top.number("min_separation"), top.number("max_separation")
+    lo, hi = top.number("min_separation", minimum=0), top.number("max_separation")
     field = top.table("field")
     field.reject_unknown(("x_min", "rows"))
     x_min = field.integer("x_min", 0)
@@ -181,7 +181,7 @@ def _candidates(top: Table) -> CandidatesProblem:
     metric = top.string("metric")
     if metric not in ("euclidean", "lateral"):
         raise top.error("metric", f"expected \"euclidean\" or \"lateral\", got {metric!r}")
-    lo = top.number("min_separation")
+    lo = top.number("min_separation", minimum=0)
     hi = top.number("max_separation")
     if not lo < hi:
         raise top.error("max_separation", f"must exceed min_separation ({lo}), got {hi}")

@@ -148,6 +148,9 @@ BAD = [
     ("team", 'positions = [4, 7]\nmin_separation = 1\n', "team.max_separation"),
     ("team", 'positions = [4, 7]\nmin_separation = 2\nmax_separation = 3\n', "team.max_separation"),
     ("team", 'positions = [4, 7]\nmin_separation = 1\nmax_separation = 5\ncomm_range = 0\n', "team.comm_range"),
+    ("team", 'positions = [4, 7]\nmin_separation = -1\nmax_separation = 5\n', "team.min_separation"),
+    # Spacings are integers > 1, so no pair is ever closer than 2: a range of 1.5 never links anyone.
+    ("team", 'positions = [4, 7]\nmin_separation = 1\nmax_separation = 5\ncomm_range = 1.5\n', "team.comm_range"),
     ("team", 'positions = [4, 7]\nmin_separation = 1\nmax_separation = 5\nspeed = 3\n', "team.speed"),
     ("lattice", 'lookahead = 0\nfield = "field.csv"\n', "lattice.lookahead"),
     ("lattice", 'lookahead = 9\nfield = "field.csv"\n', "lattice.lookahead"),
@@ -212,3 +215,9 @@ def test_bad_csv_cell_names_the_csv_line(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError) as info:
         load_scenario(p)
     assert info.value.line == 5 and "field.csv line 5" in str(info.value)
+
+
+def test_comm_range_reaching_the_closest_spacing_loads(tmp_path: Path) -> None:
+    write_csv(tmp_path, "field.csv", np.zeros((8, 15)))
+    tables = {**GOOD, "team": 'positions = [4, 7, 10]\nmin_separation = 1\nmax_separation = 5\ncomm_range = 2\n'}
+    assert load_scenario(write(tmp_path, "s.toml", _render(tables))).team.comm_range == 2
