@@ -149,6 +149,19 @@ def random_field(
     return field
 
 
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_header(cells: list[str]) -> bool:
+    """Whether a first line is column names rather than numbers: no cell of it is a number."""
+    return not any(_is_number(c) for c in cells if c.strip())
+
+
 def parse_field_csv(text: str, source: str) -> np.ndarray:
     """Parse a field from CSV text: comma-separated numbers, no header, one row per line.
 
@@ -167,7 +180,8 @@ def parse_field_csv(text: str, source: str) -> np.ndarray:
     ------
     ScenarioError
         Naming the line (and column) of an empty or non-numeric cell, a non-finite value,
-        a blank line inside the field, or a row whose width differs from line 1's.
+        a blank line inside the field, a row whose width differs from line 1's, or a header
+        line (a first line without any number).
     """
     rows: list[list[float]] = []
     blank_at: int | None = None
@@ -179,6 +193,10 @@ def parse_field_csv(text: str, source: str) -> np.ndarray:
             continue
         if blank_at is not None:
             raise ScenarioError("blank line inside the field (each line is one row)", source=source, line=blank_at)
+        if not rows and _is_header(cells):
+            shown = ", ".join(repr(c.strip()) for c in cells[:3]) + (", ..." if len(cells) > 3 else "")
+            raise ScenarioError(f"no header allowed: {shown} looks like column names (the first line is row 0, "
+                                "numbers only)", source=source, line=line)
         values = []
         for col, cell in enumerate(cells, start=1):
             try:

@@ -77,6 +77,8 @@ def test_parse_field_csv_reads_rows() -> None:
         ("0,1,2\n\n0,1,2\n", 2, "blank line"),
         ("0,nan,2\n", 1, "not finite"),
         ("0,1\ninf,1\n", 2, "not finite"),
+        ("x0,x1,x2\n0,1,2\n", 1, "no header allowed: 'x0', 'x1', 'x2' looks like column names"),
+        ("a,1\n0,1\n", 1, "column 1 'a' is not a number"),  # a number in it: a bad row, not a header
     ],
 )
 def test_parse_field_csv_names_the_bad_line(text: str, line: int, fragment: str) -> None:
