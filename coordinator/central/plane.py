@@ -438,7 +438,8 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
 
 
 def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -> Path:
-    """Write :func:`export_problem` as one JSON document (``--export-problem FILE``).
+    """Write :func:`export_problem` as one JSON document (``--export-problem FILE``), creating
+    the file's missing folders.
 
     Raises
     ------
@@ -449,6 +450,14 @@ def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[Vehi
     """
     out = Path(path)
     text = json.dumps(export_problem(world, candidates), allow_nan=False)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except FileExistsError as exc:
+        raise ScenarioError(f"cannot write {str(out)!r}: {str(out.parent)!r} is a file, not a folder",
+                            source="command line", key="--export-problem") from exc
+    except OSError as exc:
+        raise ScenarioError(f"cannot create the folder {str(out.parent)!r}: {exc.strerror or exc}",
+                            source="command line", key="--export-problem") from exc
     try:
         out.write_text(text + "\n", encoding="utf-8")
     except OSError as exc:
