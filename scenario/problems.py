@@ -45,6 +45,7 @@ from .validate import Table, is_number
 
 __all__ = [
     "PROBLEM_KINDS",
+    "ENCODINGS",
     "MAX_PAIRS",
     "LatticeProblem",
     "CandidatesProblem",
@@ -56,6 +57,8 @@ __all__ = [
 ]
 
 PROBLEM_KINDS: tuple[str, ...] = ("lattice", "candidates")
+#: What the returns of a candidates problem are: plain numbers, or the plane world's encoding.
+ENCODINGS: tuple[str, ...] = ("number", "plane")
 #: Largest ``K_n * K_{n+1}`` of the candidates kind (the feasible-pair check is dense).
 MAX_PAIRS: int = 25_000_000
 
@@ -89,10 +92,14 @@ class CandidatesProblem:
     problem : ChainProblem
         Built by :func:`planners.explicit_problem` from the samples.
     source : str
+    encoding : {"number", "plane"}
+        ``"plane"``: every return is the plane world's exact ``targets · 2**34 − length_mm``
+        (``docs/plane.md``), so outputs decode returns into targets and length.
     """
 
     problem: ChainProblem
     source: str
+    encoding: str = "number"
     kind: ClassVar[str] = "candidates"
 
 
@@ -176,8 +183,16 @@ def _endpoint_labels(samples: np.ndarray) -> np.ndarray:
     return labels.reshape(-1).astype(np.int64)
 
 
+def _plane_return(value: float) -> bool:
+    """Whether ``value`` decodes to a target count >= 0 and a length >= 0 (an integer above -2**34)."""
+    return value == int(value) and -(2**34) < value < 2**53
+
+
 def _candidates(top: Table) -> CandidatesProblem:
-    top.reject_unknown(("kind", "metric", "min_separation", "max_separation", "vehicles"))
+    top.reject_unknown(("kind", "encoding", "metric", "min_separation", "max_separation", "vehicles"))
+    encoding = top.string("encoding", "number")
+    if encoding not in ENCODINGS:
+        raise top.error("encoding", f"expected one of {', '.join(map(repr, ENCODINGS))}, got {encoding!r}")
     metric = top.string("metric")
     if metric not in ("euclidean", "lateral"):
         raise top.error("metric", f"expected \"euclidean\" or \"lateral\", got {metric!r}")
@@ -210,6 +225,9 @@ def _candidates(top: Table) -> CandidatesProblem:
                 )
             samples.append(s)
             returns.append(float(c.number("return")))
+            if encoding == "plane" and not _plane_return(returns[-1]):
+                raise c.error("return", f"{returns[-1]!r} is not a plane return: with \"encoding\": \"plane\" it is "
+                                        "the integer targets * 2**34 - length_mm (docs/plane.md)")
         arr = np.stack(samples)
         sets.append(CandidateSet(arr, np.asarray(returns, dtype=np.float64), _endpoint_labels(arr)))
     for n in range(len(sets) - 1):
@@ -219,7 +237,7 @@ def _candidates(top: Table) -> CandidatesProblem:
         problem = explicit_problem(sets, lo, hi, metric)  # type: ignore[arg-type]
     except ProblemError as exc:
         raise ScenarioError(str(exc), source=top.source) from exc
-    return CandidatesProblem(problem, top.source)
+    return CandidatesProblem(problem, top.source, encoding)
 
 
 def parse_problem(data: Any, source: str) -> Problem:

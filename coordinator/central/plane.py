@@ -58,6 +58,7 @@ __all__ = [
     "simulate_plane",
     "export_problem",
     "write_problem",
+    "format_plane_return",
     "format_plane",
 ]
 
@@ -403,10 +404,11 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
     Returns
     -------
     dict
-        ``{"kind": "candidates", "metric": "euclidean", "min_separation",
-        "max_separation", "vehicles": [{"candidates": [{"samples": [[x, y], ...],
-        "return": r}, ...]}, ...]}`` with plain Python floats.  JSON float output
-        round-trips exactly, so the file re-solves to the same team return and choices.
+        ``{"kind": "candidates", "encoding": "plane", "metric": "euclidean",
+        "min_separation", "max_separation", "vehicles": [{"candidates": [{"samples":
+        [[x, y], ...], "return": r}, ...]}, ...]}`` with plain Python floats.  JSON float
+        output round-trips exactly, so the file re-solves to the same team return and
+        choices; ``"encoding": "plane"`` has ``plan`` print returns decoded.
 
     Raises
     ------
@@ -423,6 +425,7 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
         raise InfeasibleError(f"UAV {empty[0] + 1} has no candidate path; nothing to export")
     return {
         "kind": "candidates",
+        "encoding": "plane",
         "metric": "euclidean",
         "min_separation": float(world.min_separation),
         "max_separation": float(world.max_separation),
@@ -467,6 +470,17 @@ def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[Vehi
 
 
 # --------------------------------------------------------------------------- report
+
+
+def format_plane_return(team_return: float) -> str:
+    """An encoded (team) return decoded, targets first: ``"9 targets, 42.211 km"``.
+
+    The one way every command prints a plane return (``simulate``, ``plan`` of an exported
+    problem, ``mission``), so equal plans read the same everywhere.
+    """
+    targets, length_km = decode_return(team_return)
+    t = int(targets)
+    return f"{t} target{'' if t == 1 else 's'}, {float(length_km):.3f} km"
 
 
 def _fmt_point(p: npt.ArrayLike) -> str:
@@ -516,7 +530,7 @@ def format_plane(result: PlaneResult, *, waypoints: bool = True) -> str:
     body = [line(headers), line(["-" * wd for wd in widths]), *(line(r) for r in rows)]
     ms = 1e3
     tail = [
-        f"team return     {plan.team_return:.0f}",
+        f"team return     {format_plane_return(plan.team_return)}",
         f"time            candidates {result.candidate_time_s * ms:.1f} ms, problem "
         f"{result.problem_time_s * ms:.1f} ms, plan {result.plan_time_s * ms:.2f} ms, "
         f"total {result.total_time_s * ms:.1f} ms",

@@ -16,7 +16,7 @@ import numpy as np
 from coordinator.central.lattice import SimulationResult
 from planners import Plan
 from scenario import LatticeField, Scenario
-from scenario.problems import LatticeProblem, Problem
+from scenario.problems import CandidatesProblem, LatticeProblem, Problem
 
 if TYPE_CHECKING:
     from coordinator.mission import MissionReport, PlaneMissionReport
@@ -46,7 +46,8 @@ def plan_json(plan: Plan, problem: Problem) -> dict[str, Any]:
 
     Lattice: ``{"algorithm", "team_return", "paths", "elapsed_s"}`` with ``paths[n]`` the
     positions of vehicle ``n`` at steps 1..L. Candidates: ``{"algorithm", "team_return",
-    "choices", "elapsed_s"}`` with a candidate index per vehicle.
+    "choices", "elapsed_s"}`` with a candidate index per vehicle, and with ``"encoding":
+    "plane"`` the decoded ``team_targets`` and ``total_length_km`` too.
     """
     out: dict[str, Any] = {"algorithm": plan.algorithm, "team_return": plan.team_return}
     if isinstance(problem, LatticeProblem):
@@ -54,6 +55,11 @@ def plan_json(plan: Plan, problem: Problem) -> dict[str, Any]:
         out["paths"] = plan.paths.tolist()
     else:
         out["choices"] = [int(c) for c in plan.choices]
+        if problem.encoding == "plane":
+            from planners.plane.returns import decode_return
+
+            targets, length_km = decode_return(plan.team_return)
+            out["team_targets"], out["total_length_km"] = int(targets), float(length_km)
     out["elapsed_s"] = plan.elapsed_s
     return out
 
@@ -80,9 +86,16 @@ def _ms(seconds: float) -> str:
 
 def format_plan(plan: Plan, problem: Problem) -> str:
     """A readable table of one stage's plan: per vehicle, its path (or choice) and return."""
+    plane = isinstance(problem, CandidatesProblem) and problem.encoding == "plane"
+    if plane:
+        from coordinator.central.plane import format_plane_return
+
+        show = format_plane_return
+    else:
+        show = _num
     head = [
         f"algorithm      {plan.algorithm}",
-        f"team return    {_num(plan.team_return)}",
+        f"team return    {show(plan.team_return)}",
         f"planning time  {_ms(plan.elapsed_s)} ms",
     ]
     if plan.leader is not None:
@@ -103,7 +116,7 @@ def format_plan(plan: Plan, problem: Problem) -> str:
         rows = []
         for n, (v, c) in enumerate(zip(problem.problem.vehicles, plan.choices)):
             last = np.asarray(v.samples[c][-1]).tolist()
-            rows.append([n, int(c), v.size, _num(float(v.returns[c])), last])
+            rows.append([n, int(c), v.size, show(float(v.returns[c])), last])
         body = table(["vehicle", "choice", "of", "return", "last sample"], rows, [True, True, True, True, False])
     return "\n".join(head) + "\n\n" + body
 

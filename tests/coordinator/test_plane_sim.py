@@ -245,7 +245,7 @@ def test_sensing_and_totals_match_direct_check(seeded, seed):
 def test_exported_problem_resolves_to_same_plan(seeded, seed, tmp_path):
     world, cands, results = seeded[seed]
     data = export_problem(world, cands)
-    assert list(data) == ["kind", "metric", "min_separation", "max_separation", "vehicles"]
+    assert list(data) == ["kind", "encoding", "metric", "min_separation", "max_separation", "vehicles"]
     assert data["kind"] == "candidates" and data["metric"] == "euclidean"
     assert len(data["vehicles"]) == world.n_vehicles
     first = data["vehicles"][0]["candidates"][0]
