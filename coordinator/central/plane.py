@@ -55,6 +55,7 @@ __all__ = [
     "PlaneResult",
     "plane_world_json",
     "plane_problem",
+    "why_infeasible",
     "simulate_plane",
     "export_problem",
     "write_problem",
@@ -98,7 +99,8 @@ def plane_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) ->
     empty = [c.vehicle for c in candidates if c.k == 0]
     if empty:
         raise InfeasibleError(
-            f"UAV {empty[0] + 1} has no candidate path (its goal is unreachable without crossing a threat radius)"
+            f"UAV {empty[0] + 1} has no candidate path: its goal is unreachable without crossing a threat radius "
+            "(shrink plane.threat_radii or plane.random.threat_radius, or move its start or goal)"
         )
     sets = [CandidateSet(c.samples, c.returns, np.zeros(c.k, dtype=np.int64)) for c in candidates]
     return explicit_problem(sets, world.min_separation, world.max_separation, metric="euclidean")
@@ -271,12 +273,12 @@ def plane_world_json(world: PlaneWorld, candidates: Sequence[VehicleCandidates],
     }
 
 
-def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
+def _solve(world: PlaneWorld, problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
     try:
         return plan_candidates(problem, algorithm)
     except InfeasibleError as exc:
         if algorithm not in HEURISTICS:
-            raise InfeasibleError(f"{algorithm}: {exc}") from exc
+            raise InfeasibleError(f"{algorithm}: no feasible joint plan: {why_infeasible(world, problem)}") from exc
         if not fallback:
             raise InfeasibleError(str(exc)) from exc  # the heuristic's message names it
         reason = str(exc)
@@ -286,8 +288,36 @@ def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
     try:
         best = plan_candidates(problem, "optimal")
     except InfeasibleError as exc:
-        raise InfeasibleError(f"no feasible joint plan: {reason}, and the exact optimum finds none either") from exc
+        raise InfeasibleError(f"{reason}, and the exact optimum finds no feasible joint plan either: "
+                              f"{why_infeasible(world, problem)}") from exc
     return replace(best, algorithm=algorithm, fallback="optimal")
+
+
+_BAND_KEYS = "plane.min_separation, plane.max_separation"
+
+
+def why_infeasible(world: PlaneWorld, problem: ChainProblem) -> str:
+    """Why no joint plan keeps every adjacent pair inside the band, and what to relax.
+
+    The first reason that holds: adjacent starts or goals already outside the band (no path
+    can help: widen the band or move them), a pair of UAVs none of whose candidate pairs fits
+    the band (raise ``k`` or widen the band), or pairs that fit one by one but not all at once.
+    """
+    lo, hi = world.min_separation, world.max_separation
+    band = f"({lo:g}, {hi:g}) km"
+    for name, points, keys in (("start", world.starts, "plane.starts or plane.random.spacing"),
+                               ("goal", world.goals, "plane.goals")):
+        for n in range(world.n_vehicles - 1):
+            d = float(np.hypot(*(points[n + 1] - points[n])))
+            if not lo < d < hi:
+                return (f"UAVs {n + 1} and {n + 2} {name} {d:g} km apart, outside the separation band {band}: "
+                        f"widen the band ({_BAND_KEYS}) or move the {name}s ({keys})")
+    more = f"raise plane.k (now {world.k}) or widen the band ({_BAND_KEYS})"
+    for n, link in enumerate(problem.links):
+        if link.nnz == 0:
+            return (f"none of the {link.n_pred} x {link.n_succ} pairs of candidate paths of UAVs {n + 1} and {n + 2} "
+                    f"stays inside the separation band {band} at all {world.samples} samples: {more}")
+    return f"every adjacent pair of UAVs has paths inside the band {band}, but no choice suits every pair at once: {more}"
 
 
 def simulate_plane(
@@ -348,7 +378,7 @@ def simulate_plane(
     t1 = time.perf_counter()
     problem = plane_problem(world, cands)
     t2 = time.perf_counter()
-    plan = _solve(problem, algorithm, fallback)
+    plan = _solve(world, problem, algorithm, fallback)
     t3 = time.perf_counter()
 
     uavs = []

@@ -300,13 +300,40 @@ def format_plane_mission(report: PlaneMissionReport) -> str:
     lines = [
         f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {len(j['choices'])} UAVs, one decision each",
         f"decentralised choices: {j['choices']}",
-        f"centralised choices:   {cen['choices'] if cen else 'no feasible plan'}",
+        f"centralised choices:   {cen['choices'] if cen else _plane_infeasible(report)}",
         "matches centralised: " + ("yes" if j["matches_centralised"] else "NO"),
     ]
-    if cen:
-        lines.append(f"team targets {cen['team_targets']}, total length {cen['total_length_km']:.2f} km")
+    lines.append(_plane_mission_returns(report))
     m = j["messages"]["totals"]
     lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['bytes']} bytes")
     if j["stage_latency_s"] is not None:
         lines.append(f"latency {1e3 * j['stage_latency_s']:.1f} ms; startup {j['startup_s']:.2f} s")
     return "\n".join(lines)
+
+
+def _plane_mission_returns(report: PlaneMissionReport) -> str:
+    """The decentralised and centralised team returns, decoded as ``simulate`` prints them."""
+    from coordinator.central.plane import format_plane_return
+
+    flown = "-"
+    if report.candidates and all(c is not None for c in report.choices):
+        total = 0.0
+        for cands, c in zip(report.candidates, report.choices):
+            total = total + float(cands.returns[int(c)])  # type: ignore[arg-type]
+        flown = format_plane_return(total)
+    cen = report.centralised
+    return (f"team return: decentralised {flown}; centralised "
+            f"{format_plane_return(cen.plan.team_return) if cen is not None else '-'}")
+
+
+def _plane_infeasible(report: PlaneMissionReport) -> str:
+    """``no feasible plan``, and why with what to relax when the world is known."""
+    if report.plane is None or not report.candidates:
+        return "no feasible plan"
+    from coordinator.central.plane import plane_problem, why_infeasible
+    from planners import InfeasibleError
+
+    try:
+        return f"no feasible plan: {why_infeasible(report.plane, plane_problem(report.plane, report.candidates))}"
+    except InfeasibleError as exc:  # a UAV without any candidate path
+        return f"no feasible plan: {exc}"
