@@ -248,8 +248,8 @@ def format_mission(result: MissionReport) -> str:
         table(
             ["run", "team return", "median stage latency"],
             [
-                ["decentralised", f"{j['team_return']:.4g}", f"{1e3 * sorted(lat)[len(lat) // 2]:.2f} ms" if lat else "-"],
-                ["centralised", f"{cen['team_return']:.4g}",
+                ["decentralised", _num(j["team_return"]), f"{1e3 * sorted(lat)[len(lat) // 2]:.2f} ms" if lat else "-"],
+                ["centralised", _num(cen["team_return"]),
                  f"{1e3 * sorted(cen['plan_time_s'])[len(cen['plan_time_s']) // 2]:.2f} ms (planning)"],
             ],
         ),
