@@ -36,6 +36,14 @@ class ScenarioError(ValueError):
     'a.toml: team.positions: must be strictly increasing'
     >>> str(ScenarioError("bad cell", source="f.csv", line=3))
     'f.csv line 3: bad cell'
+
+    A message that already names its file or key (an error passed on from below) is not
+    located twice; a more precise key in the message replaces ``key``:
+
+    >>> str(ScenarioError("f.toml: fault[0].p: must be a probability", source="f.toml"))
+    'f.toml: fault[0].p: must be a probability'
+    >>> str(ScenarioError("fault.p: must be a probability", source="command line", key="fault"))
+    'command line: fault.p: must be a probability'
     """
 
     exit_status: int = 2
@@ -43,12 +51,21 @@ class ScenarioError(ValueError):
     def __init__(
         self, message: str, *, source: str | None = None, key: str | None = None, line: int | None = None
     ) -> None:
-        self.message = " ".join(str(message).split())  # one line, whatever the cause said
-        self.source = source
-        self.key = key
-        self.line = line
+        text = " ".join(str(message).split())  # one line, whatever the cause said
         where = source or ""
         if line is not None:
             where = f"{where} line {line}".strip()
+        if where and text.startswith(f"{where}: "):
+            text = text[len(where) + 2:]
+        if key and text.startswith(f"{key}: "):
+            text = text[len(key) + 2:]
+        elif key and text.startswith((f"{key}.", f"{key}[")):
+            inner, sep, rest = text.partition(": ")
+            if sep and " " not in inner:  # the message names a key inside this one
+                key, text = inner, rest
+        self.message = text
+        self.source = source
+        self.key = key
+        self.line = line
         parts = [p for p in (where, key) if p]
         super().__init__(": ".join([*parts, self.message]))

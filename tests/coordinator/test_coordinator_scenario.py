@@ -221,3 +221,14 @@ def test_comm_range_reaching_the_closest_spacing_loads(tmp_path: Path) -> None:
     write_csv(tmp_path, "field.csv", np.zeros((8, 15)))
     tables = {**GOOD, "team": 'positions = [4, 7, 10]\nmin_separation = 1\nmax_separation = 5\ncomm_range = 2\n'}
     assert load_scenario(write(tmp_path, "s.toml", _render(tables))).team.comm_range == 2
+
+
+@pytest.mark.parametrize("message, source, key, text", [
+    ("f.toml: fault[0].p: must be a probability", "f.toml", None, "f.toml: fault[0].p: must be a probability"),
+    ("link-down: needs two agents", "command line", "link-down", "command line: link-down: needs two agents"),
+    ("fault: agent index 9 out of range", "command line", "fault", "command line: fault: agent index 9 out of range"),
+    ("fault.p: must be a probability", "command line", "fault", "command line: fault.p: must be a probability"),
+    ("team.positions must increase", "s.toml", "team", "s.toml: team: team.positions must increase"),
+])
+def test_an_error_names_its_file_and_key_once(message: str, source: str, key: str | None, text: str) -> None:
+    assert str(ScenarioError(message, source=source, key=key)) == text
