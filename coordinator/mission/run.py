@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 from netsim.errors import FaultError, NetsimError
 from netsim.faults import FaultSchedule
+from netsim.keys import validate_mission
 from netsim.messages import PROTOCOL_ALGORITHMS
 from planners import InfeasibleError
 from scenario import Scenario, ScenarioError
@@ -64,8 +65,14 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
     Raises
     ------
     ScenarioError
-        A field too short for ``stages``, a bad fault schedule, or faults for a plane scenario.
+        A bad mission name, a field too short for ``stages``, a bad fault schedule, or faults
+        for a plane scenario.
     """
+    if mission is not None:
+        try:
+            validate_mission(mission)
+        except NetsimError as exc:
+            raise ScenarioError(str(exc), source="command line", key="--mission") from exc
     world = team_world(scenario)
     n_stages = world.stages if stages is None else stages
     if isinstance(world, LatticeTeam):

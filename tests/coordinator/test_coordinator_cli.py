@@ -336,6 +336,28 @@ def test_bad_command_lines_exit_2(capsys: pytest.CaptureFixture[str], argv: list
     assert fragment in one_line_error(err)
 
 
+def _segments_repeat(line: str) -> bool:
+    parts = line.split(": ")
+    return any(a == b for a, b in zip(parts, parts[1:]))
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("argv, expect", [
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--faults", "{bad}"], "{bad}: fault[0].p: must be a probability"),
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--faults", "{missing}"], "{missing}: No such file"),
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--mission", "a b"], "command line: --mission: invalid"),
+    (["fault", "m", "link-down", "2", "2"], "command line: link-down: "),
+    (["fault", "m", "link-down", "2"], "command line: link-down: "),
+])
+def test_errors_name_their_place_once(tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list, expect: str) -> None:
+    files = {"bad": write(tmp_path, "f.toml", "[[fault]]\nkind = 'loss'\np = 1.5\n"), "missing": tmp_path / "none.toml"}
+    argv = [str(a).format(**files) for a in argv]
+    code, out, err = run(capsys, *argv)
+    line = one_line_error(err)
+    assert code == 2 and out == "" and not _segments_repeat(line), line
+    assert line.startswith("coopsearch: error: " + expect.format(**files)), line
+
+
 @pytest.mark.unit
 def test_plane_scenarios_dispatch_to_the_plane_world(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     exported = tmp_path / "exported.json"
