@@ -5,7 +5,8 @@ Between :mod:`planners` (pure numpy) and the rest: :mod:`netsim`, :mod:`agent` a
 through one world adapter (:mod:`scenario.world`).
 
 :mod:`scenario.errors`
-    :class:`ScenarioError`, the one error of bad input (exit status 2).
+    :class:`ScenarioError`, the one error of bad input (exit status 2), and
+    :class:`InputWarning`, the one warning of legal but pointless input.
 :mod:`scenario.validate`
     Typed, key-naming access to parsed TOML/JSON tables.
 :mod:`scenario.fields`
@@ -22,7 +23,7 @@ through one world adapter (:mod:`scenario.world`).
 Formats: ``docs/formats.md`` and ``docs/plane.md``.
 """
 
-from .errors import ScenarioError
+from .errors import InputWarning, ScenarioError
 from .loader import (
                      Lattice,
                      LatticeField,
@@ -37,6 +38,7 @@ from .loader import (
 
 __all__ = [
     "ScenarioError",
+    "InputWarning",
     "Scenario",
     "Team",
     "Lattice",

@@ -1,14 +1,23 @@
-"""The one error of bad input: :class:`ScenarioError` (exit status 2).
+"""The one error of bad input, :class:`ScenarioError` (exit status 2), and the one warning of
+legal but pointless input, :class:`InputWarning`.
 
 Every loader (scenario TOML, field CSV, problem JSON, the plane table, command-line values)
-raises it with a one-line message naming the file and the key or line. Lower-level
+raises the error with a one-line message naming the file and the key or line. Lower-level
 exceptions (``tomllib``, ``json``, ``OSError``, :mod:`planners` errors) are translated where
 they are caught with ``raise ... from exc``.
+
+Input that runs but cannot do what it says (a fault on a link that carries nothing, a
+deadline no stage could meet) is reported with :func:`warnings.warn` and
+:class:`InputWarning`; the command line shows each as one line on stderr.
 """
 
 from __future__ import annotations
 
-__all__ = ["ScenarioError"]
+__all__ = ["ScenarioError", "InputWarning"]
+
+
+class InputWarning(UserWarning):
+    """Legal input that cannot do what it says: one line naming the file or flag and the key."""
 
 
 class ScenarioError(ValueError):

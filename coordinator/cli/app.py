@@ -22,6 +22,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NoReturn
@@ -33,7 +34,7 @@ from coordinator.errors import CoordinatorError
 from coordinator.recording.target import RecordTarget, add_record_arguments, record_target
 from planners import ALGORITHMS, InfeasibleError
 from scenario import Scenario, load_builtin_scenario, load_scenario
-from scenario.errors import ScenarioError
+from scenario.errors import InputWarning, ScenarioError
 from scenario.outputs import check_writable
 from scenario.problems import load_problem, solve
 
@@ -330,12 +331,33 @@ def _fail(prefix: str, message: str) -> None:
     print(f"coopsearch: {prefix}: {' '.join(str(message).split())}", file=sys.stderr)
 
 
+def _show_warning(show: Callable[..., None]) -> Callable[..., None]:
+    """``warnings.showwarning`` that prints an :class:`InputWarning` as one line, others as ``show`` does."""
+
+    def show_warning(message: Warning | str, category: type[Warning], *args: object, **kwargs: object) -> None:
+        if issubclass(category, InputWarning):
+            _fail("warning", str(message))
+        else:
+            show(message, category, *args, **kwargs)
+
+    return show_warning
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``coopsearch`` with ``argv`` (default ``sys.argv[1:]``); return the exit status.
 
     Never lets a traceback escape for bad input, infeasibility or Ctrl-C: those end with
-    one line on stderr. Unexpected exceptions (bugs) propagate.
+    one line on stderr. Every :class:`~scenario.errors.InputWarning` is one line on stderr
+    too (``coopsearch: warning: ...``), each time it is issued. Unexpected exceptions (bugs)
+    propagate.
     """
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", InputWarning)
+        warnings.showwarning = _show_warning(warnings.showwarning)
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         parser = build_parser()
         try:
