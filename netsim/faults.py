@@ -40,7 +40,9 @@ Kinds and their own keys:
 
 ``loss``, ``burst_loss``, ``delay``, ``duplicate`` and ``reorder`` apply to every link unless
 ``a`` and ``b`` are given. Errors raise :class:`~netsim.errors.FaultError` naming the bad key,
-e.g. ``fault[2].p: must be a probability in [0, 1], got 1.5``.
+e.g. ``fault[2].p: must be a probability in [0, 1], got 1.5``; two faults of one name in a
+schedule are an error too. :meth:`FaultSchedule.ineffective` lists the faults that can never
+act (a link of two agents that are not neighbours), for the caller to warn about.
 """
 
 from __future__ import annotations
@@ -491,8 +493,14 @@ class FaultSchedule:
         tables = d.get("fault", [])
         if not isinstance(tables, list):
             raise FaultError("fault: must be an array of tables ([[fault]])")
-        return cls(tuple(fault_from_dict(t, f"fault[{i}]", n_agents)
-                         for i, t in enumerate(tables)))
+        faults = tuple(fault_from_dict(t, f"fault[{i}]", n_agents) for i, t in enumerate(tables))
+        named: dict[str, int] = {}
+        for i, f in enumerate(faults):
+            if f.name and f.name in named:
+                raise FaultError(f"fault[{i}].name: {f.name!r} already names fault[{named[f.name]}] "
+                                 "(names are unique in a schedule: reports and live clears go by name)")
+            named.setdefault(f.name, i)
+        return cls(faults)
 
     @classmethod
     def from_toml_file(cls, path: str | PathLike[str],
@@ -517,6 +525,20 @@ class FaultSchedule:
             if bad:
                 raise FaultError(f"fault[{i}]: agent index {bad[0]} out of range for "
                                  f"{n_agents} agents")
+
+    def ineffective(self) -> list[str]:
+        """Why each fault that can never act has no effect, as ``fault[i]: ...`` lines.
+
+        Only neighbours in the chain (agents ``n`` and ``n + 1``) exchange messages, so a fault
+        on the link of two other agents applies to nothing. Legal, but surely not meant: the
+        caller shows these as warnings.
+        """
+        out = []
+        for i, f in enumerate(self.faults):
+            if f.a is not None and f.b is not None and abs(f.a - f.b) != 1:
+                out.append(f"fault[{i}]: {f.KIND} between agents {f.a} and {f.b} has no effect: they are not "
+                           "neighbours, and only neighbours (agents n and n + 1) exchange messages")
+        return out
 
     def crashes(self) -> list[Crash]:
         """The crash faults, for the process that kills and restarts agents."""

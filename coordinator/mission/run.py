@@ -10,6 +10,7 @@ plane (:class:`~coordinator.mission.plane_report.PlaneMissionReport`).
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -20,7 +21,7 @@ from netsim.faults import FaultSchedule
 from netsim.keys import validate_mission
 from netsim.messages import PROTOCOL_ALGORITHMS
 from planners import InfeasibleError
-from scenario import Scenario, ScenarioError
+from scenario import InputWarning, Scenario, ScenarioError
 from scenario.world import LatticeTeam, PlaneTeam, WorldKind, team_world
 
 from .flight import Flight, fly
@@ -90,6 +91,8 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
             schedule = FaultSchedule.from_toml_file(faults, world.n_vehicles)
         except (FaultError, NetsimError) as exc:
             raise ScenarioError(str(exc), source=str(faults)) from exc
+        for note in schedule.ineffective():
+            warnings.warn(f"{faults}: {note}", InputWarning, stacklevel=2)
     return TeamSetup(world, n_stages, mission=mission, faults=schedule,
                      faults_path=None if faults is None else str(faults), seed=seed,
                      scenario_path=None if scenario.path is None else str(scenario.path))

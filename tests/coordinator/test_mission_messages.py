@@ -27,3 +27,14 @@ def test_mission_and_simulate_print_returns_alike(capsys: pytest.CaptureFixture[
     ret = _value(simulated, "team return")
     assert ret == "11.078125"  # the exact sum (returns are multiples of 1/64)
     assert _value(flown, "decentralised") == ret and _value(flown, "centralised") == ret
+
+
+@pytest.mark.memory
+def test_a_fault_between_non_neighbours_is_one_warning(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    faults = tmp_path / "f.toml"
+    faults.write_text('[[fault]]\nkind = "link_down"\na = 0\nb = 2\n\n[[fault]]\nkind = "link_down"\na = 1\nb = 2\n')
+    code, out, err = run(capsys, "mission", SCENARIO, "--in-memory", "--stages", "1", "--faults", faults)
+    assert code == 0 and out.startswith("mission ")
+    assert err.splitlines() == [f"coopsearch: warning: {faults}: fault[0]: link_down between agents 0 and 2 has no "
+                                "effect: they are not neighbours, and only neighbours (agents n and n + 1) exchange "
+                                "messages"]

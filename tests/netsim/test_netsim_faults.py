@@ -160,3 +160,21 @@ def test_matching():
     assert Crash(agent=3).matches(3, 0) and Crash(agent=3).matches(1, 3)
     assert not Crash(agent=3).matches(1, 2)
     assert Loss(p=0.1).matches(5, 6) and not Loss(p=0.1, a=0, b=1).matches(0, 2)
+
+
+def test_two_faults_of_one_name_are_refused():
+    cut = {"kind": "link_down", "a": 0, "b": 1, "name": "cut"}
+    with pytest.raises(FaultError, match=r"^fault\[2\]\.name: 'cut' already names fault\[0\] "):
+        FaultSchedule.from_toml_dict({"fault": [cut, {"kind": "loss", "p": 0.1}, {**cut, "a": 2, "b": 3}]})
+    unnamed = {"kind": "loss", "p": 0.1}
+    assert len(FaultSchedule.from_toml_dict({"fault": [unnamed, unnamed]})) == 2  # "" names nothing
+
+
+def test_faults_on_links_of_non_neighbours_are_ineffective():
+    schedule = FaultSchedule.from_toml_dict({"fault": [
+        {"kind": "link_down", "a": 0, "b": 2}, {"kind": "link_down", "a": 2, "b": 1},
+        {"kind": "loss", "p": 0.1}, {"kind": "delay", "delay_s": 0.1, "a": 3, "b": 0},
+        {"kind": "partition", "groups": [[0, 2]]}, {"kind": "crash", "agent": 3}]}, n_agents=4)
+    notes = schedule.ineffective()
+    assert [n.partition(":")[0] for n in notes] == ["fault[0]", "fault[3]"]
+    assert notes[0].startswith("fault[0]: link_down between agents 0 and 2 has no effect: they are not neighbours")
