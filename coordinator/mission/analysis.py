@@ -7,6 +7,7 @@ Pure functions over the stage records the coordinator kept and the trajectory fl
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
@@ -14,8 +15,10 @@ import numpy as np
 
 from coordinator.mission.stage_clock import StageRecord
 from planners import InfeasibleError, LatticeSpec, plan_lattice_with_fallback
+from scenario.wording import counted
 
-__all__ = ["LinkState", "violations", "segments", "link_states", "plan_differences", "stage_cause"]
+__all__ = ["LinkState", "violations", "segments", "link_states", "plan_differences", "stage_cause",
+           "DeadlineMiss", "deadline_misses", "deadline_warning"]
 
 _DOWN = 0
 
@@ -172,3 +175,75 @@ def plan_differences(
             involved = sorted({m for n in differ for m in (n - 1, n, n + 1) if 0 <= m < traj.shape[1]})
             out.append({"stage": k, "agents": differ, "why": stage_cause(rec, involved)})
     return out
+
+
+#: How an agent's commit says its round had not decided by the stage's deadline.
+_DEADLINE_DETAIL = "(deadline)"
+
+
+@dataclass(frozen=True)
+class DeadlineMiss:
+    """What ran out of time in one stage (see :func:`deadline_misses`)."""
+
+    stage: int
+    late: list[int]
+    slow_links: list[int]
+    missing: list[int]
+
+
+def deadline_misses(records: Sequence[StageRecord], n_agents: int,
+                    netsim_stats: Mapping[str, Any]) -> list[DeadlineMiss]:
+    """The stages in which something ran out of time, with what.
+
+    ``late``: agents that flew their contingency because their round had not decided by the
+    deadline (as their commits say). ``slow_links``: links ``a`` (between ``a`` and ``a + 1``)
+    an end judged down although both ends committed and the netsim neither dropped nor delayed
+    a message on them, so their handshake had not finished by the probe time, a fixed share of
+    the deadline. ``missing``: commits that never came, counted only in a mission in which the
+    coordinator took no part down (no crash, restart or disconnect), where nothing else explains
+    them.
+    """
+    per_stage_link = netsim_stats.get("per_stage_link", {})
+    nobody_down = not any(r.events for r in records)
+    out = []
+    for r in records:
+        late = sorted(n for n, d in r.detail.items() if r.contingency.get(n) and d.endswith(_DEADLINE_DETAIL))
+        counts = per_stage_link.get(str(r.stage), {})
+        slow = [a for a in range(n_agents - 1)
+                if _cut(r, a) and a not in r.missing and a + 1 not in r.missing
+                and not any(_dropped(counts, a, c) for c in ("dropped_fault", "dropped_range", "dropped_loss", "delayed"))]
+        missing = sorted(r.missing) if nobody_down else []
+        if late or slow or missing:
+            out.append(DeadlineMiss(r.stage, late, slow, missing))
+    return out
+
+
+def _stage_list(stages: Sequence[int]) -> str:
+    """``0, 2, 5-9``: runs of consecutive stages as ranges."""
+    runs: list[list[int]] = []
+    for k in stages:
+        if runs and k == runs[-1][1] + 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def deadline_warning(records: Sequence[StageRecord], n_agents: int, netsim_stats: Mapping[str, Any],
+                     budget_s: float) -> str | None:
+    """One line for the user when the deadline, not the team, decided part of the flight
+    (``None`` when every round and handshake finished in time); see :func:`deadline_misses`."""
+    misses = deadline_misses(records, n_agents, netsim_stats)
+    if not misses:
+        return None
+    what = []
+    for attr, words in (("late", "UAV-stage|flew the contingency at the deadline"),
+                        ("slow_links", "link|judged down with no message lost"),
+                        ("missing", "commit|missing")):
+        noun, says = words.split("|")
+        n = sum(len(getattr(m, attr)) for m in misses)
+        if n:
+            what.append(f"{counted(n, noun)} {says}")
+    return (f"--deadline {budget_s:g} s is too short: in {len(misses)} of {counted(len(records), 'stage')} "
+            f"({_stage_list([m.stage for m in misses])}) planning or a link handshake had not finished in time "
+            f"({', '.join(what)}); raise --deadline")

@@ -24,6 +24,7 @@ from planners import InfeasibleError
 from scenario import InputWarning, Scenario, ScenarioError
 from scenario.world import LatticeTeam, PlaneTeam, WorldKind, team_world
 
+from .analysis import deadline_warning
 from .flight import Flight, fly
 from .plane_report import PlaneMissionReport, choice_of
 from .process_team import SpawnedTeam
@@ -178,6 +179,9 @@ def _fly(scenario: Scenario, setup: TeamSetup, algorithm: str, team: Team | None
     flight = fly(team if team is not None else SpawnedTeam(ready_timeout_s=ready_timeout_s), setup, algorithm,
                  period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s)
     wall = time.monotonic() - t0
+    late = deadline_warning(flight.records, setup.world.n_vehicles, flight.netsim, budget_s)
+    if late is not None:
+        warnings.warn(late, InputWarning, stacklevel=3)
     return _REPORTS[setup.world.kind](scenario, setup, algorithm, flight, wall)
 
 

@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 from _cli import run
 
+from coordinator.mission.analysis import deadline_misses, deadline_warning
+from coordinator.mission.stage_clock import StageRecord
+
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "examples" / "scenario.toml"
 
@@ -38,3 +41,42 @@ def test_a_fault_between_non_neighbours_is_one_warning(tmp_path: Path, capsys: p
     assert err.splitlines() == [f"coopsearch: warning: {faults}: fault[0]: link_down between agents 0 and 2 has no "
                                 "effect: they are not neighbours, and only neighbours (agents n and n + 1) exchange "
                                 "messages"]
+
+
+def _record(stage: int, *, detail: dict[int, str] | None = None, links: dict[int, tuple[int, int]] | None = None,
+            missing: list[int] | None = None, events: list[str] | None = None) -> StageRecord:
+    detail = detail or {}
+    return StageRecord(stage, 0.0, detail=detail, contingency={n: "contingency" in d for n, d in detail.items()},
+                       links=links or {0: (-1, 1), 1: (1, 1), 2: (1, -1)}, missing=missing or [], events=events or [])
+
+
+@pytest.mark.unit
+def test_what_ran_out_of_time_is_told_apart_from_faults() -> None:
+    down = {0: (-1, 0), 1: (0, 1), 2: (1, -1)}  # link 0-1 judged down by both ends
+    lost = {"per_stage_link": {"1": {"0->1": {"sent": 3, "dropped_fault": 3}}}}
+    records = [
+        _record(0, detail={0: "contingency (deadline)", 1: "optimal: candidate 4", 2: "isolated: contingency"}),
+        _record(1, links=down),  # nothing lost on the link: its handshake was too slow
+        _record(2, missing=[2]),
+    ]
+    misses = deadline_misses(records, 3, {})
+    assert [(m.stage, m.late, m.slow_links, m.missing) for m in misses] == [(0, [0], [], []), (1, [], [0], []),
+                                                                             (2, [], [], [2])]
+    assert [m.stage for m in deadline_misses(records, 3, lost)] == [0, 2]  # a fault cut link 0-1 at stage 1
+    crashed = [*records[:2], _record(2, missing=[2], events=["agent 2 crashed"])]
+    assert [m.stage for m in deadline_misses(crashed, 3, {})] == [0, 1]  # a commit missing after a crash
+    assert deadline_warning(records, 3, {}, 0.5) == (
+        "--deadline 0.5 s is too short: in 3 of 3 stages (0-2) planning or a link handshake had not finished in "
+        "time (1 UAV-stage flew the contingency at the deadline, 1 link judged down with no message lost, 1 commit "
+        "missing); raise --deadline")
+    assert deadline_warning([_record(0, detail={0: "optimal: candidate 1"})], 3, {}, 5.0) is None
+
+
+@pytest.mark.memory
+def test_a_deadline_too_short_to_plan_is_one_warning(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "mission", SCENARIO, "--in-memory", "--stages", "2", "--deadline", "0.001")
+    assert code == 0 and out.startswith("mission ")
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("coopsearch: warning: --deadline 0.001 s is too short: in 2 of 2 "
+                                                   "stages (0-1) "), err
+    assert lines[0].endswith("; raise --deadline")
