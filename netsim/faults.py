@@ -55,6 +55,8 @@ from enum import StrEnum
 from os import PathLike
 from typing import Any, ClassVar, NamedTuple, Protocol
 
+from scenario.wording import counted
+
 from .errors import FaultError
 
 __all__ = [
@@ -460,7 +462,7 @@ def fault_from_dict(d: Mapping[str, Any], where: str = "fault",
     if n_agents is not None:
         bad = sorted(x for x in fault.agents() if x >= n_agents)
         if bad:
-            raise FaultError(f"{where}: agent index {bad[0]} out of range for {n_agents} agents")
+            raise FaultError(f"{where}: agent index {bad[0]} out of range for {counted(n_agents, 'agent')}")
     return fault
 
 
@@ -524,7 +526,7 @@ class FaultSchedule:
             bad = sorted(x for x in f.agents() if x >= n_agents)
             if bad:
                 raise FaultError(f"fault[{i}]: agent index {bad[0]} out of range for "
-                                 f"{n_agents} agents")
+                                 f"{counted(n_agents, 'agent')}")
 
     def ineffective(self) -> list[str]:
         """Why each fault that can never act has no effect, as ``fault[i]: ...`` lines.

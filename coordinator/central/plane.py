@@ -48,6 +48,7 @@ from planners.plane.returns import decode_return
 from planners.plane.voronoi import VoronoiGraph, voronoi_graph
 from planners.plane.world import PlaneWorld
 from scenario.errors import ScenarioError
+from scenario.wording import counted
 
 __all__ = [
     "HEURISTICS",
@@ -374,7 +375,8 @@ def simulate_plane(
         cands = tuple(candidates)
         t_cand = 0.0
     if len(cands) != world.n_vehicles:
-        raise ScenarioError(f"{len(cands)} candidate sets for {world.n_vehicles} UAVs", key="candidates")
+        raise ScenarioError(f"{counted(len(cands), 'candidate set')} for {counted(world.n_vehicles, 'UAV')}",
+                            key="candidates")
     t1 = time.perf_counter()
     problem = plane_problem(world, cands)
     t2 = time.perf_counter()
@@ -509,8 +511,7 @@ def format_plane_return(team_return: float) -> str:
     problem, ``mission``), so equal plans read the same everywhere.
     """
     targets, length_km = decode_return(team_return)
-    t = int(targets)
-    return f"{t} target{'' if t == 1 else 's'}, {float(length_km):.3f} km"
+    return f"{counted(int(targets), 'target')}, {float(length_km):.3f} km"
 
 
 def _fmt_point(p: npt.ArrayLike) -> str:
@@ -538,7 +539,8 @@ def format_plane(result: PlaneResult, *, waypoints: bool = True) -> str:
         f"algorithm       {result.algorithm}"
         + (f" (fallback: {plan.fallback})" if plan.fallback else "")
         + (f", leader UAV {plan.leader + 1}" if plan.leader is not None else ""),
-        f"world           {w.n_vehicles} UAVs, {w.n_threats} threats, {w.n_targets} targets, "
+        f"world           {counted(w.n_vehicles, 'UAV')}, {counted(w.n_threats, 'threat')}, "
+        f"{counted(w.n_targets, 'target')}, "
         f"area {w.area[1] - w.area[0]:g} x {w.area[3] - w.area[2]:g} km",
         f"settings        k = {w.k}, w = {w.sensor_width:g} km, separation ({w.min_separation:g}, "
         f"{w.max_separation:g}) km, lambda = {w.threat_weight:g}, {w.samples} samples",

@@ -25,6 +25,7 @@ from pathlib import Path
 from coordinator.cli.app import Command, positive_int
 from coordinator.mission.docker_engine import DEFAULT_IMAGE, container_user
 from netsim.messages import PROTOCOL_ALGORITHMS
+from scenario.wording import counted
 
 __all__ = ["COMMANDS", "RUN_HINT"]
 
@@ -82,7 +83,7 @@ def _run_deploy(args: argparse.Namespace) -> int:
     cfg = ComposeConfig(mission=mission, n_agents=setup.world.n_vehicles, image=args.image, algorithm=args.algorithm,
                         stages=args.stages if scenario.world == "lattice" else None, seed=args.seed,
                         faults=args.faults is not None, user=user)
-    about = (f"coopsearch mission {mission}: the netsim, {cfg.n_agents} agents and the coordinator "
+    about = (f"coopsearch mission {mission}: the netsim, {counted(cfg.n_agents, 'agent')} and the coordinator "
              f"({args.algorithm}, seed {args.seed}).\n")
     report = "The coordinator's JSON report: report.json (out/report.json)."
     bundle = write_bundle(out, compose_text=dump_compose(compose_document(cfg), header=f"{about}Run from this directory: "
@@ -93,7 +94,7 @@ def _run_deploy(args: argparse.Namespace) -> int:
                           scenario=Path(args.scenario), inputs=scenario_inputs(scenario),
                           faults=None if args.faults is None else Path(args.faults),
                           owner_uid=uid if uid != os.getuid() else None, force=args.force)
-    print(f"wrote {bundle.compose} (mission {mission}, {cfg.n_agents} agents); run: cd {bundle.root} && {RUN_HINT}")
+    print(f"wrote {bundle.compose} (mission {mission}, {counted(cfg.n_agents, 'agent')}); run: cd {bundle.root} && {RUN_HINT}")
     return 0
 
 

@@ -17,6 +17,7 @@ from coordinator.central.lattice import SimulationResult
 from planners import Plan
 from scenario import LatticeField, Scenario
 from scenario.problems import CandidatesProblem, LatticeProblem, Problem
+from scenario.wording import counted
 
 if TYPE_CHECKING:
     from coordinator.mission import MissionReport, PlaneMissionReport
@@ -149,7 +150,7 @@ def format_simulation(result: SimulationResult, scenario: Scenario, *, max_rows:
             ]
         )
     body = table(["stage", "positions after", "return", "plan ms", "fallback"], rows, [True, False, True, True, False])
-    more = f"\n... {result.stages - max_rows} more stages (use --json for all)" if result.stages > max_rows else ""
+    more = f"\n... {counted(result.stages - max_rows, 'more stage')} (use --json for all)" if result.stages > max_rows else ""
     return "\n".join(head) + "\n\n" + body + more
 
 
@@ -192,6 +193,11 @@ def render_map(field: LatticeField, trajectory: np.ndarray, *, rows: int | None 
     return "\n".join(lines)
 
 
+def _uav_digits(n: int) -> str:
+    """What the digits of :func:`render_map` stand for."""
+    return "UAV 0" if n == 1 else f"UAVs 0..{n - 1}"
+
+
 _NAMES = {
     "optimal": "Algorithm 3.3, the exact team optimum (chain DP)",
     "optimal-naive": "Algorithm 3.3 as written (full matrix M)",
@@ -210,7 +216,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
     n_paths = len(lat.controls) ** lat.lookahead
     lines = [
         "coopsearch demo: Beard & McLain (CDC 2003), Example 1, planned centrally",
-        f"  {team.n_vehicles} UAVs, look-ahead L = {lat.lookahead}, controls U = {list(lat.controls)} "
+        f"  {counted(team.n_vehicles, 'UAV')}, look-ahead L = {lat.lookahead}, controls U = {list(lat.controls)} "
         f"({n_paths} paths per UAV and stage)",
         f"  spacing band {_num(team.min_separation)} < x[n+1] - x[n] < {_num(team.max_separation)} "
         "(collision avoidance / communication)",
@@ -221,7 +227,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
             f"{rnd.hazard_density:.0%} hazards"
         )
     stages = next(iter(results.values())).stages if results else 0
-    lines += [f"  {stages} stages, replanning every stage", "", format_comparison(results), ""]
+    lines += [f"  {counted(stages, 'stage')}, replanning every stage", "", format_comparison(results), ""]
     lines += [f"  {name:<13} {_NAMES.get(name, '')}" for name in results]
     lines.append("  (time per stage is planning time only; the paper reports about 1.6 s and 4.6 s per stage")
     lines.append("   for best leader and optimal best path in this setting)")
@@ -229,7 +235,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
     if best is not None:
         lines += [
             "",
-            f"Flight of the {best} team (row 0 at the bottom; + opportunity, - hazard, digits: UAVs 0..{team.n_vehicles - 1}):",
+            f"Flight of the {best} team (row 0 at the bottom; + opportunity, - hazard, digits: {_uav_digits(team.n_vehicles)}):",
             render_map(field, results[best].trajectory),
         ]
     return "\n".join(lines)
@@ -242,8 +248,8 @@ def format_mission(result: MissionReport) -> str:
     lat = [x for x in j["stage_latency_s"] if x is not None]
     cen = j["centralised"]
     lines = [
-        f"mission {j['mission']}: {j['algorithm']} over {j['transport']}, {j['stages']} stages, "
-        f"{len(j['trajectory'][0])} UAVs",
+        f"mission {j['mission']}: {j['algorithm']} over {j['transport']}, {counted(j['stages'], 'stage')}, "
+        f"{counted(len(j['trajectory'][0]), 'UAV')}",
         "",
         table(
             ["run", "team return", "median stage latency"],
@@ -268,7 +274,7 @@ def format_mission(result: MissionReport) -> str:
     cmp = j["comparison"]
     if cmp["team_return_ratio"] is not None:
         lines.append(f"team return vs fault-free centralised: {cmp['team_return_ratio']:.3f}; "
-                     f"{len(cmp['plan_differences'])} stages planned differently from the same state")
+                     f"{counted(len(cmp['plan_differences']), 'stage')} planned differently from the same state")
     if j["contingency_stages"]:
         lines.append("contingency flown: " + ", ".join(f"UAV {a} at stages {s}" for a, s in j["contingency_stages"].items()))
     if j["processes"].get("netsim"):
@@ -298,7 +304,8 @@ def format_plane_mission(report: PlaneMissionReport) -> str:
     j = report.to_json()
     cen = j["centralised"]
     lines = [
-        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {len(j['choices'])} UAVs, one decision each",
+        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {counted(len(j['choices']), 'UAV')}, "
+        "one decision each",
         f"decentralised choices: {j['choices']}",
         f"centralised choices:   {cen['choices'] if cen else _plane_infeasible(report)}",
         "matches centralised: " + ("yes" if j["matches_centralised"] else "NO"),

@@ -14,6 +14,7 @@ from pathlib import Path
 from coordinator.cli.app import Command, add_json_argument, positive_int
 from scenario import ScenarioError
 from scenario.outputs import check_writable
+from scenario.wording import counted
 
 __all__ = ["COMMANDS"]
 
@@ -73,8 +74,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.json:
         print(output.dumps({"experiment": args.experiment, "engine": engine.name, **result.to_json()}))
     else:
-        print(f"{len(result.rows)} runs ({result.ran} flown now, {result.skipped} from before, {result.failed} failed) "
-              f"in {result.wall_s:.1f} s on {engine.name}")
+        print(f"{counted(len(result.rows), 'run')} ({result.ran} flown now, {result.skipped} from before, "
+              f"{result.failed} failed) in {result.wall_s:.1f} s on {engine.name}")
         for name, path in result.files.items():
             print(f"  {name:<8} {path}")
     return 0

@@ -199,7 +199,8 @@ class PlaneWorld:
             raise _fail("starts", f"between 1 and {MAX_TEAM} UAV starts are needed, got {starts.shape[0]}")
         cap = max_targets(starts.shape[0])
         if targets.shape[0] > cap:
-            raise _fail("targets", f"at most {cap} targets for {starts.shape[0]} UAVs (exact return encoding)")
+            uavs = "1 UAV" if starts.shape[0] == 1 else f"{starts.shape[0]} UAVs"
+            raise _fail("targets", f"at most {cap} targets for {uavs} (exact return encoding)")
         i = _outside(starts, area)
         if i >= 0:
             raise _fail("starts", f"start {i} at {tuple(starts[i])} lies outside the area {area}")

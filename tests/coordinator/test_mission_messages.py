@@ -80,3 +80,18 @@ def test_a_deadline_too_short_to_plan_is_one_warning(capsys: pytest.CaptureFixtu
     assert len(lines) == 1 and lines[0].startswith("coopsearch: warning: --deadline 0.001 s is too short: in 2 of 2 "
                                                    "stages (0-1) "), err
     assert lines[0].endswith("; raise --deadline")
+
+
+@pytest.mark.memory
+def test_one_uav_is_one_uav(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "field.csv").write_text((ROOT / "examples" / "field.csv").read_text())
+    one = tmp_path / "one.toml"
+    one.write_text('[team]\npositions = [3]\nmin_separation = 1\nmax_separation = 5\n'
+                   '[lattice]\nlookahead = 2\nfield = "field.csv"\n[mission]\nstages = 1\n')
+    code, out, _ = run(capsys, "mission", one, "--in-memory")
+    assert code == 0 and out.splitlines()[0].endswith(", 1 stage, 1 UAV"), out
+    assert "1 UAVs" not in out and "1 stages" not in out
+    faults = tmp_path / "f.toml"
+    faults.write_text('[[fault]]\nkind = "crash"\nagent = 1\n')
+    code, _, err = run(capsys, "mission", one, "--in-memory", "--faults", faults)
+    assert code == 2 and err.rstrip().endswith("fault[0]: agent index 1 out of range for 1 agent"), err

@@ -112,3 +112,11 @@ def test_starts_outside_the_band_say_widen_it_or_move_them(tmp_path: Path) -> No
     msg = str(info.value)
     assert "UAVs 1 and 2 start 1 km apart, outside the separation band (0.2, 0.5) km" in msg, msg
     assert "plane.max_separation" in msg and "plane.starts" in msg and "plane.k" not in msg
+
+
+def test_one_uav_plane_world_reads_one_uav() -> None:
+    from coordinator.central.plane import format_plane
+    from planners.plane.world import random_world
+
+    text = format_plane(simulate_plane(random_world(0, n_vehicles=1), "optimal"))
+    assert text.splitlines()[1].startswith("world           1 UAV, 20 threats, 15 targets, "), text
