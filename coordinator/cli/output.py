@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import statistics
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -87,13 +87,11 @@ def _ms(seconds: float) -> str:
 
 def format_plan(plan: Plan, problem: Problem) -> str:
     """A readable table of one stage's plan: per vehicle, its path (or choice) and return."""
-    plane = isinstance(problem, CandidatesProblem) and problem.encoding == "plane"
-    if plane:
+    show: Callable[[float], str] = _num
+    if isinstance(problem, CandidatesProblem) and problem.encoding == "plane":
         from coordinator.central.plane import format_plane_return
 
         show = format_plane_return
-    else:
-        show = _num
     head = [
         f"algorithm      {plan.algorithm}",
         f"team return    {show(plan.team_return)}",
