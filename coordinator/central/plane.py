@@ -48,6 +48,7 @@ from planners.plane.returns import decode_return
 from planners.plane.voronoi import VoronoiGraph, voronoi_graph
 from planners.plane.world import PlaneWorld
 from scenario.errors import ScenarioError
+from scenario.wording import counted
 
 __all__ = [
     "HEURISTICS",
@@ -55,9 +56,11 @@ __all__ = [
     "PlaneResult",
     "plane_world_json",
     "plane_problem",
+    "why_infeasible",
     "simulate_plane",
     "export_problem",
     "write_problem",
+    "format_plane_return",
     "format_plane",
 ]
 
@@ -97,7 +100,8 @@ def plane_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) ->
     empty = [c.vehicle for c in candidates if c.k == 0]
     if empty:
         raise InfeasibleError(
-            f"UAV {empty[0] + 1} has no candidate path (its goal is unreachable without crossing a threat radius)"
+            f"UAV {empty[0] + 1} has no candidate path: its goal is unreachable without crossing a threat radius "
+            "(shrink plane.threat_radii or plane.random.threat_radius, or move its start or goal)"
         )
     sets = [CandidateSet(c.samples, c.returns, np.zeros(c.k, dtype=np.int64)) for c in candidates]
     return explicit_problem(sets, world.min_separation, world.max_separation, metric="euclidean")
@@ -270,12 +274,12 @@ def plane_world_json(world: PlaneWorld, candidates: Sequence[VehicleCandidates],
     }
 
 
-def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
+def _solve(world: PlaneWorld, problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
     try:
         return plan_candidates(problem, algorithm)
     except InfeasibleError as exc:
         if algorithm not in HEURISTICS:
-            raise InfeasibleError(f"{algorithm}: {exc}") from exc
+            raise InfeasibleError(f"{algorithm}: no feasible joint plan: {why_infeasible(world, problem)}") from exc
         if not fallback:
             raise InfeasibleError(str(exc)) from exc  # the heuristic's message names it
         reason = str(exc)
@@ -285,8 +289,36 @@ def _solve(problem: ChainProblem, algorithm: str, fallback: bool) -> Plan:
     try:
         best = plan_candidates(problem, "optimal")
     except InfeasibleError as exc:
-        raise InfeasibleError(f"no feasible joint plan: {reason}, and the exact optimum finds none either") from exc
+        raise InfeasibleError(f"{reason}, and the exact optimum finds no feasible joint plan either: "
+                              f"{why_infeasible(world, problem)}") from exc
     return replace(best, algorithm=algorithm, fallback="optimal")
+
+
+_BAND_KEYS = "plane.min_separation, plane.max_separation"
+
+
+def why_infeasible(world: PlaneWorld, problem: ChainProblem) -> str:
+    """Why no joint plan keeps every adjacent pair inside the band, and what to relax.
+
+    The first reason that holds: adjacent starts or goals already outside the band (no path
+    can help: widen the band or move them), a pair of UAVs none of whose candidate pairs fits
+    the band (raise ``k`` or widen the band), or pairs that fit one by one but not all at once.
+    """
+    lo, hi = world.min_separation, world.max_separation
+    band = f"({lo:g}, {hi:g}) km"
+    for name, points, keys in (("start", world.starts, "plane.starts or plane.random.spacing"),
+                               ("goal", world.goals, "plane.goals")):
+        for n in range(world.n_vehicles - 1):
+            d = float(np.hypot(*(points[n + 1] - points[n])))
+            if not lo < d < hi:
+                return (f"UAVs {n + 1} and {n + 2} {name} {d:g} km apart, outside the separation band {band}: "
+                        f"widen the band ({_BAND_KEYS}) or move the {name}s ({keys})")
+    more = f"raise plane.k (now {world.k}) or widen the band ({_BAND_KEYS})"
+    for n, link in enumerate(problem.links):
+        if link.nnz == 0:
+            return (f"none of the {link.n_pred} x {link.n_succ} pairs of candidate paths of UAVs {n + 1} and {n + 2} "
+                    f"stays inside the separation band {band} at all {world.samples} samples: {more}")
+    return f"every adjacent pair of UAVs has paths inside the band {band}, but no choice suits every pair at once: {more}"
 
 
 def simulate_plane(
@@ -347,13 +379,14 @@ def simulate_plane(
         cands = tuple(candidates)
         t_cand = 0.0
     if len(cands) != world.n_vehicles:
-        raise ScenarioError(f"{len(cands)} candidate sets for {world.n_vehicles} UAVs", key="candidates")
+        raise ScenarioError(f"{counted(len(cands), 'candidate set')} for {counted(world.n_vehicles, 'UAV')}",
+                            key="candidates")
     t1 = time.perf_counter()
     problem = plane_problem(world, cands)
     if check_problem is not None:
         check_problem(problem)
     t2 = time.perf_counter()
-    plan = _solve(problem, algorithm, fallback)
+    plan = _solve(world, problem, algorithm, fallback)
     t3 = time.perf_counter()
 
     uavs = []
@@ -409,10 +442,11 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
     Returns
     -------
     dict
-        ``{"kind": "candidates", "metric": "euclidean", "min_separation",
-        "max_separation", "vehicles": [{"candidates": [{"samples": [[x, y], ...],
-        "return": r}, ...]}, ...]}`` with plain Python floats.  JSON float output
-        round-trips exactly, so the file re-solves to the same team return and choices.
+        ``{"kind": "candidates", "encoding": "plane", "metric": "euclidean",
+        "min_separation", "max_separation", "vehicles": [{"candidates": [{"samples":
+        [[x, y], ...], "return": r}, ...]}, ...]}`` with plain Python floats.  JSON float
+        output round-trips exactly, so the file re-solves to the same team return and
+        choices; ``"encoding": "plane"`` has ``plan`` print returns decoded.
 
     Raises
     ------
@@ -429,6 +463,7 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
         raise InfeasibleError(f"UAV {empty[0] + 1} has no candidate path; nothing to export")
     return {
         "kind": "candidates",
+        "encoding": "plane",
         "metric": "euclidean",
         "min_separation": float(world.min_separation),
         "max_separation": float(world.max_separation),
@@ -444,7 +479,8 @@ def export_problem(world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -
 
 
 def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[VehicleCandidates]) -> Path:
-    """Write :func:`export_problem` as one JSON document (``--export-problem FILE``).
+    """Write :func:`export_problem` as one JSON document (``--export-problem FILE``), creating
+    the file's missing folders.
 
     Raises
     ------
@@ -456,6 +492,14 @@ def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[Vehi
     out = Path(path)
     text = json.dumps(export_problem(world, candidates), allow_nan=False)
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except FileExistsError as exc:
+        raise ScenarioError(f"cannot write {str(out)!r}: {str(out.parent)!r} is a file, not a folder",
+                            source="command line", key="--export-problem") from exc
+    except OSError as exc:
+        raise ScenarioError(f"cannot create the folder {str(out.parent)!r}: {exc.strerror or exc}",
+                            source="command line", key="--export-problem") from exc
+    try:
         out.write_text(text + "\n", encoding="utf-8")
     except OSError as exc:
         reason = exc.strerror or str(exc)
@@ -464,6 +508,16 @@ def write_problem(path: str | Path, world: PlaneWorld, candidates: Sequence[Vehi
 
 
 # --------------------------------------------------------------------------- report
+
+
+def format_plane_return(team_return: float) -> str:
+    """An encoded (team) return decoded, targets first: ``"9 targets, 42.211 km"``.
+
+    The one way every command prints a plane return (``simulate``, ``plan`` of an exported
+    problem, ``mission``), so equal plans read the same everywhere.
+    """
+    targets, length_km = decode_return(team_return)
+    return f"{counted(int(targets), 'target')}, {float(length_km):.3f} km"
 
 
 def _fmt_point(p: npt.ArrayLike) -> str:
@@ -491,7 +545,8 @@ def format_plane(result: PlaneResult, *, waypoints: bool = True) -> str:
         f"algorithm       {result.algorithm}"
         + (f" (fallback: {plan.fallback})" if plan.fallback else "")
         + (f", leader UAV {plan.leader + 1}" if plan.leader is not None else ""),
-        f"world           {w.n_vehicles} UAVs, {w.n_threats} threats, {w.n_targets} targets, "
+        f"world           {counted(w.n_vehicles, 'UAV')}, {counted(w.n_threats, 'threat')}, "
+        f"{counted(w.n_targets, 'target')}, "
         f"area {w.area[1] - w.area[0]:g} x {w.area[3] - w.area[2]:g} km",
         f"settings        k = {w.k}, w = {w.sensor_width:g} km, separation ({w.min_separation:g}, "
         f"{w.max_separation:g}) km, lambda = {w.threat_weight:g}, {w.samples} samples",
@@ -513,7 +568,7 @@ def format_plane(result: PlaneResult, *, waypoints: bool = True) -> str:
     body = [line(headers), line(["-" * wd for wd in widths]), *(line(r) for r in rows)]
     ms = 1e3
     tail = [
-        f"team return     {plan.team_return:.0f}",
+        f"team return     {format_plane_return(plan.team_return)}",
         f"time            candidates {result.candidate_time_s * ms:.1f} ms, problem "
         f"{result.problem_time_s * ms:.1f} ms, plan {result.plan_time_s * ms:.2f} ms, "
         f"total {result.total_time_s * ms:.1f} ms",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import statistics
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -16,7 +16,8 @@ import numpy as np
 from coordinator.central.lattice import SimulationResult
 from planners import Plan
 from scenario import LatticeField, Scenario
-from scenario.problems import LatticeProblem, Problem
+from scenario.problems import CandidatesProblem, LatticeProblem, Problem
+from scenario.wording import counted
 
 if TYPE_CHECKING:
     from coordinator.mission import MissionReport, PlaneMissionReport
@@ -46,7 +47,8 @@ def plan_json(plan: Plan, problem: Problem) -> dict[str, Any]:
 
     Lattice: ``{"algorithm", "team_return", "paths", "elapsed_s"}`` with ``paths[n]`` the
     positions of vehicle ``n`` at steps 1..L. Candidates: ``{"algorithm", "team_return",
-    "choices", "elapsed_s"}`` with a candidate index per vehicle.
+    "choices", "elapsed_s"}`` with a candidate index per vehicle, and with ``"encoding":
+    "plane"`` the decoded ``team_targets`` and ``total_length_km`` too.
     """
     out: dict[str, Any] = {"algorithm": plan.algorithm, "team_return": plan.team_return}
     if isinstance(problem, LatticeProblem):
@@ -54,6 +56,11 @@ def plan_json(plan: Plan, problem: Problem) -> dict[str, Any]:
         out["paths"] = plan.paths.tolist()
     else:
         out["choices"] = [int(c) for c in plan.choices]
+        if problem.encoding == "plane":
+            from planners.plane.returns import decode_return
+
+            targets, length_km = decode_return(plan.team_return)
+            out["team_targets"], out["total_length_km"] = int(targets), float(length_km)
     out["elapsed_s"] = plan.elapsed_s
     return out
 
@@ -80,9 +87,14 @@ def _ms(seconds: float) -> str:
 
 def format_plan(plan: Plan, problem: Problem) -> str:
     """A readable table of one stage's plan: per vehicle, its path (or choice) and return."""
+    show: Callable[[float], str] = _num
+    if isinstance(problem, CandidatesProblem) and problem.encoding == "plane":
+        from coordinator.central.plane import format_plane_return
+
+        show = format_plane_return
     head = [
         f"algorithm      {plan.algorithm}",
-        f"team return    {_num(plan.team_return)}",
+        f"team return    {show(plan.team_return)}",
         f"planning time  {_ms(plan.elapsed_s)} ms",
     ]
     if plan.leader is not None:
@@ -103,7 +115,7 @@ def format_plan(plan: Plan, problem: Problem) -> str:
         rows = []
         for n, (v, c) in enumerate(zip(problem.problem.vehicles, plan.choices)):
             last = np.asarray(v.samples[c][-1]).tolist()
-            rows.append([n, int(c), v.size, _num(float(v.returns[c])), last])
+            rows.append([n, int(c), v.size, show(float(v.returns[c])), last])
         body = table(["vehicle", "choice", "of", "return", "last sample"], rows, [True, True, True, True, False])
     return "\n".join(head) + "\n\n" + body
 
@@ -136,7 +148,7 @@ def format_simulation(result: SimulationResult, scenario: Scenario, *, max_rows:
             ]
         )
     body = table(["stage", "positions after", "return", "plan ms", "fallback"], rows, [True, False, True, True, False])
-    more = f"\n... {result.stages - max_rows} more stages (use --json for all)" if result.stages > max_rows else ""
+    more = f"\n... {counted(result.stages - max_rows, 'more stage')} (use --json for all)" if result.stages > max_rows else ""
     return "\n".join(head) + "\n\n" + body + more
 
 
@@ -179,6 +191,11 @@ def render_map(field: LatticeField, trajectory: np.ndarray, *, rows: int | None 
     return "\n".join(lines)
 
 
+def _uav_digits(n: int) -> str:
+    """What the digits of :func:`render_map` stand for."""
+    return "UAV 0" if n == 1 else f"UAVs 0..{n - 1}"
+
+
 _NAMES = {
     "optimal": "Algorithm 3.3, the exact team optimum (chain DP)",
     "optimal-naive": "Algorithm 3.3 as written (full matrix M)",
@@ -197,7 +214,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
     n_paths = len(lat.controls) ** lat.lookahead
     lines = [
         "coopsearch demo: Beard & McLain (CDC 2003), Example 1, planned centrally",
-        f"  {team.n_vehicles} UAVs, look-ahead L = {lat.lookahead}, controls U = {list(lat.controls)} "
+        f"  {counted(team.n_vehicles, 'UAV')}, look-ahead L = {lat.lookahead}, controls U = {list(lat.controls)} "
         f"({n_paths} paths per UAV and stage)",
         f"  spacing band {_num(team.min_separation)} < x[n+1] - x[n] < {_num(team.max_separation)} "
         "(collision avoidance / communication)",
@@ -208,7 +225,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
             f"{rnd.hazard_density:.0%} hazards"
         )
     stages = next(iter(results.values())).stages if results else 0
-    lines += [f"  {stages} stages, replanning every stage", "", format_comparison(results), ""]
+    lines += [f"  {counted(stages, 'stage')}, replanning every stage", "", format_comparison(results), ""]
     lines += [f"  {name:<13} {_NAMES.get(name, '')}" for name in results]
     lines.append("  (time per stage is planning time only; the paper reports about 1.6 s and 4.6 s per stage")
     lines.append("   for best leader and optimal best path in this setting)")
@@ -216,7 +233,7 @@ def format_demo(scenario: Scenario, results: Mapping[str, SimulationResult]) -> 
     if best is not None:
         lines += [
             "",
-            f"Flight of the {best} team (row 0 at the bottom; + opportunity, - hazard, digits: UAVs 0..{team.n_vehicles - 1}):",
+            f"Flight of the {best} team (row 0 at the bottom; + opportunity, - hazard, digits: {_uav_digits(team.n_vehicles)}):",
             render_map(field, results[best].trajectory),
         ]
     return "\n".join(lines)
@@ -229,14 +246,14 @@ def format_mission(result: MissionReport) -> str:
     lat = [x for x in j["stage_latency_s"] if x is not None]
     cen = j["centralised"]
     lines = [
-        f"mission {j['mission']}: {j['algorithm']} over {j['transport']}, {j['stages']} stages, "
-        f"{len(j['trajectory'][0])} UAVs",
+        f"mission {j['mission']}: {j['algorithm']} over {j['transport']}, {counted(j['stages'], 'stage')}, "
+        f"{counted(len(j['trajectory'][0]), 'UAV')}",
         "",
         table(
             ["run", "team return", "median stage latency"],
             [
-                ["decentralised", f"{j['team_return']:.4g}", f"{1e3 * sorted(lat)[len(lat) // 2]:.2f} ms" if lat else "-"],
-                ["centralised", f"{cen['team_return']:.4g}",
+                ["decentralised", _num(j["team_return"]), f"{1e3 * sorted(lat)[len(lat) // 2]:.2f} ms" if lat else "-"],
+                ["centralised", _num(cen["team_return"]),
                  f"{1e3 * sorted(cen['plan_time_s'])[len(cen['plan_time_s']) // 2]:.2f} ms (planning)"],
             ],
         ),
@@ -255,7 +272,7 @@ def format_mission(result: MissionReport) -> str:
     cmp = j["comparison"]
     if cmp["team_return_ratio"] is not None:
         lines.append(f"team return vs fault-free centralised: {cmp['team_return_ratio']:.3f}; "
-                     f"{len(cmp['plan_differences'])} stages planned differently from the same state")
+                     f"{counted(len(cmp['plan_differences']), 'stage')} planned differently from the same state")
     if j["contingency_stages"]:
         lines.append("contingency flown: " + ", ".join(f"UAV {a} at stages {s}" for a, s in j["contingency_stages"].items()))
     if j["processes"].get("netsim"):
@@ -285,15 +302,43 @@ def format_plane_mission(report: PlaneMissionReport) -> str:
     j = report.to_json()
     cen = j["centralised"]
     lines = [
-        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {len(j['choices'])} UAVs, one decision each",
+        f"plane mission {j['mission']}: {j['algorithm']} over {j['transport']}, {counted(len(j['choices']), 'UAV')}, "
+        "one decision each",
         f"decentralised choices: {j['choices']}",
-        f"centralised choices:   {cen['choices'] if cen else 'no feasible plan'}",
+        f"centralised choices:   {cen['choices'] if cen else _plane_infeasible(report)}",
         "matches centralised: " + ("yes" if j["matches_centralised"] else "NO"),
     ]
-    if cen:
-        lines.append(f"team targets {cen['team_targets']}, total length {cen['total_length_km']:.2f} km")
+    lines.append(_plane_mission_returns(report))
     m = j["messages"]["totals"]
     lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['bytes']} bytes")
     if j["stage_latency_s"] is not None:
         lines.append(f"latency {1e3 * j['stage_latency_s']:.1f} ms; startup {j['startup_s']:.2f} s")
     return "\n".join(lines)
+
+
+def _plane_mission_returns(report: PlaneMissionReport) -> str:
+    """The decentralised and centralised team returns, decoded as ``simulate`` prints them."""
+    from coordinator.central.plane import format_plane_return
+
+    flown = "-"
+    if report.candidates and all(c is not None for c in report.choices):
+        total = 0.0
+        for cands, c in zip(report.candidates, report.choices):
+            total = total + float(cands.returns[int(c)])  # type: ignore[arg-type]
+        flown = format_plane_return(total)
+    cen = report.centralised
+    return (f"team return: decentralised {flown}; centralised "
+            f"{format_plane_return(cen.plan.team_return) if cen is not None else '-'}")
+
+
+def _plane_infeasible(report: PlaneMissionReport) -> str:
+    """``no feasible plan``, and why with what to relax when the world is known."""
+    if report.plane is None or not report.candidates:
+        return "no feasible plan"
+    from coordinator.central.plane import plane_problem, why_infeasible
+    from planners import InfeasibleError
+
+    try:
+        return f"no feasible plan: {why_infeasible(report.plane, plane_problem(report.plane, report.candidates))}"
+    except InfeasibleError as exc:  # a UAV without any candidate path
+        return f"no feasible plan: {exc}"

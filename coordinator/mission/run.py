@@ -10,6 +10,7 @@ plane (:class:`~coordinator.mission.plane_report.PlaneMissionReport`).
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -17,11 +18,13 @@ from typing import Any, Protocol
 
 from netsim.errors import FaultError, NetsimError
 from netsim.faults import FaultSchedule
+from netsim.keys import validate_mission
 from netsim.messages import PROTOCOL_ALGORITHMS
 from planners import InfeasibleError
-from scenario import Scenario, ScenarioError
+from scenario import InputWarning, Scenario, ScenarioError
 from scenario.world import LatticeTeam, PlaneTeam, WorldKind, team_world
 
+from .analysis import deadline_warning
 from .flight import Flight, fly
 from .plane_report import PlaneMissionReport, choice_of
 from .process_team import SpawnedTeam
@@ -64,8 +67,14 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
     Raises
     ------
     ScenarioError
-        A field too short for ``stages``, a bad fault schedule, or faults for a plane scenario.
+        A bad mission name, a field too short for ``stages``, a bad fault schedule, or faults
+        for a plane scenario.
     """
+    if mission is not None:
+        try:
+            validate_mission(mission)
+        except NetsimError as exc:
+            raise ScenarioError(str(exc), source="command line", key="--mission") from exc
     world = team_world(scenario)
     n_stages = world.stages if stages is None else stages
     if isinstance(world, LatticeTeam):
@@ -83,6 +92,8 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
             schedule = FaultSchedule.from_toml_file(faults, world.n_vehicles)
         except (FaultError, NetsimError) as exc:
             raise ScenarioError(str(exc), source=str(faults)) from exc
+        for note in schedule.ineffective():
+            warnings.warn(f"{faults}: {note}", InputWarning, stacklevel=2)
     return TeamSetup(world, n_stages, mission=mission, faults=schedule,
                      faults_path=None if faults is None else str(faults), seed=seed,
                      scenario_path=None if scenario.path is None else str(scenario.path))
@@ -168,6 +179,9 @@ def _fly(scenario: Scenario, setup: TeamSetup, algorithm: str, team: Team | None
     flight = fly(team if team is not None else SpawnedTeam(ready_timeout_s=ready_timeout_s), setup, algorithm,
                  period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s)
     wall = time.monotonic() - t0
+    late = deadline_warning(flight.records, setup.world.n_vehicles, flight.netsim, budget_s)
+    if late is not None:
+        warnings.warn(late, InputWarning, stacklevel=3)
     return _REPORTS[setup.world.kind](scenario, setup, algorithm, flight, wall)
 
 

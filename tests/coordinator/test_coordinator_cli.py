@@ -213,6 +213,7 @@ BAD_PROBLEMS = [
     (_with(positions=[4, "7"]), "positions"),
     (_with(positions=None), "positions"),
     (_with(min_separation=None), "min_separation"),
+    (_with(min_separation=-1), "min_separation"),
     (_with(max_separation=[5]), "max_separation"),
     (_with(lookahead=3), "field.rows"),
     (_with(lookahead=1.5), "lookahead"),
@@ -228,6 +229,8 @@ BAD_PROBLEMS = [
     (_with(kind=None), "kind"),
     ({"kind": "candidates", "metric": "manhattan", "min_separation": 0, "max_separation": 1, "vehicles": []},
      "metric"),
+    ({"kind": "candidates", "metric": "lateral", "min_separation": -0.5, "max_separation": 1,
+      "vehicles": [{"candidates": [{"samples": [0, 1], "return": 1}]}]}, "min_separation"),
     ({"kind": "candidates", "metric": "lateral", "min_separation": 0, "max_separation": 1,
       "vehicles": [{"candidates": [{"samples": [0, 1]}]}]}, "vehicles[0].candidates[0].return"),
     ({"kind": "candidates", "metric": "lateral", "min_separation": 0, "max_separation": 1,
@@ -331,6 +334,28 @@ def test_bad_command_lines_exit_2(capsys: pytest.CaptureFixture[str], argv: list
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
     assert fragment in one_line_error(err)
+
+
+def _segments_repeat(line: str) -> bool:
+    parts = line.split(": ")
+    return any(a == b for a, b in zip(parts, parts[1:]))
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("argv, expect", [
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--faults", "{bad}"], "{bad}: fault[0].p: must be a probability"),
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--faults", "{missing}"], "{missing}: No such file"),
+    (["mission", EXAMPLES / "scenario.toml", "--in-memory", "--mission", "a b"], "command line: --mission: invalid"),
+    (["fault", "m", "link-down", "2", "2"], "command line: link-down: "),
+    (["fault", "m", "link-down", "2"], "command line: link-down: "),
+])
+def test_errors_name_their_place_once(tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list, expect: str) -> None:
+    files = {"bad": write(tmp_path, "f.toml", "[[fault]]\nkind = 'loss'\np = 1.5\n"), "missing": tmp_path / "none.toml"}
+    argv = [str(a).format(**files) for a in argv]
+    code, out, err = run(capsys, *argv)
+    line = one_line_error(err)
+    assert code == 2 and out == "" and not _segments_repeat(line), line
+    assert line.startswith("coopsearch: error: " + expect.format(**files)), line
 
 
 @pytest.mark.unit
