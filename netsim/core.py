@@ -23,6 +23,7 @@ from .messages import (
     BROADCAST,
     COORDINATOR,
     Commit,
+    FaultAction,
     FaultCommand,
     Message,
     StagePositions,
@@ -268,7 +269,12 @@ class NetsimCore:
             if not isinstance(msg, FaultCommand) or msg.mission != self.mission:
                 raise MessageError("not a fault command of this mission")
             now = self.mission_time(t)
-            if msg.action == "add":
+            # The caller learns from the log (signed with the statistics) what the command met:
+            # the stage the radio had got to (a window starting there has already begun), and
+            # how many faults a clear ended (none: no fault of that name was in force).
+            entry: dict[str, Any] = {"action": msg.action, "argument": msg.argument, "time": now,
+                                     "routed_stage": self.link.routed_stage}
+            if msg.action == FaultAction.ADD:
                 try:
                     spec = json.loads(msg.argument)
                 except ValueError as exc:
@@ -276,9 +282,8 @@ class NetsimCore:
                 fault = fault_from_dict(spec, "fault", self.link.n_agents)
                 self.link.add_fault(fault, now=now)
             else:
-                self.link.clear_faults(msg.argument, now=now)
-            self.commands.append({"action": msg.action, "argument": msg.argument,
-                                  "time": now})
+                entry["cleared"] = self.link.clear_faults(msg.argument, now=now)
+            self.commands.append(entry)
         except (MessageError, FaultError, NetsimError) as exc:
             err = str(exc)
             self._reject("fault_command")

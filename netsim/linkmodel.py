@@ -241,9 +241,16 @@ class LinkModel:
                   self._clock[1] if now is None else now)
         return len(self._entries) - 1
 
+    @property
+    def routed_stage(self) -> int:
+        """The latest stage of a message routed so far (-1 before the first): a fault added
+        now with a window from this stage or an earlier one missed some of its messages."""
+        return max(self._per_stage, default=-1)
+
     def clear_faults(self, name: str = "", stage: int | None = None,
                      now: float | None = None) -> int:
-        """End now every fault called ``name`` (every fault if empty); returns how many."""
+        """End now every fault called ``name`` (every fault if empty); returns how many it
+        ended: those not cleared before, whether or not their window had begun or passed."""
         n = 0
         for e in self._entries:
             if not e.cleared and (not name or e.fault.name == name):

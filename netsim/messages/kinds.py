@@ -17,6 +17,7 @@ receiver refuses every other version.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from enum import StrEnum
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -54,6 +55,7 @@ __all__ = [
     "Ack",
     "Hello",
     "Shutdown",
+    "FaultAction",
     "FaultCommand",
 ]
 
@@ -415,6 +417,13 @@ class Shutdown(Message):
     reason: str = spec(Str(256), "")
 
 
+class FaultAction(StrEnum):
+    """What a :class:`FaultCommand` asks of the netsim."""
+
+    ADD = "add"  # start the fault in ``argument``
+    CLEAR = "clear"  # end the faults named ``argument`` (every fault for "")
+
+
 @register
 @dataclass(frozen=True, kw_only=True, eq=False)
 class FaultCommand(Message):
@@ -423,8 +432,10 @@ class FaultCommand(Message):
     ``action="add"``: ``argument`` is one fault as a JSON object with the keys of a ``[[fault]]``
     table of the schedule file (see :mod:`netsim.faults`); without a window it starts now.
     ``action="clear"``: ``argument`` is the ``name`` of faults to end now (empty: end all).
+    What the netsim did with each command (applied, how many faults it cleared, or why it refused
+    it) is in the ``commands`` log of its signed statistics.
     """
 
     KIND: ClassVar[str] = "fault_command"
-    action: str = spec(Str(8, choices=("add", "clear")))
+    action: str = spec(Str(8, choices=tuple(a.value for a in FaultAction)))
     argument: str = spec(Str(4096), "")

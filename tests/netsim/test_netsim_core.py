@@ -66,3 +66,22 @@ def test_a_first_stage_message_that_overtakes_its_start_waits_for_the_positions(
     core.on_stage(_stage(0, [0.0, 2.0, 4.0]), 0.2)
     assert [dst for _, dst, _ in core.take_released()] == [1]
     assert core.stats()["totals"]["dropped_range"] == 0
+
+
+def _command(action: m.FaultAction, argument: str) -> bytes:
+    return m.encode(m.FaultCommand(mission=MISSION, sender=m.COORDINATOR, action=action, argument=argument), KEY)
+
+
+def test_the_command_log_says_what_each_live_command_met() -> None:
+    """A clear says how many faults it ended (0: no fault of that name), every command the stage
+    the radio had routed traffic of (a window from there on has already begun)."""
+    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral"), KEY)
+    core.on_fault(_command(m.FaultAction.ADD, '{"kind": "loss", "p": 0.5, "name": "lossy"}'), 0.0)
+    _fly(core, 1.0, 2.0)  # stages 0..2
+    core.on_fault(_command(m.FaultAction.CLEAR, "nosuchname"), 4.0)
+    core.on_fault(_command(m.FaultAction.CLEAR, "lossy"), 4.1)
+    core.on_fault(_command(m.FaultAction.CLEAR, "lossy"), 4.2)  # already ended
+    log = core.stats()["commands"]
+    assert [(c["action"], c["argument"], c.get("cleared"), c["routed_stage"]) for c in log] == [
+        ("add", '{"kind": "loss", "p": 0.5, "name": "lossy"}', None, -1),
+        ("clear", "nosuchname", 0, 2), ("clear", "lossy", 1, 2), ("clear", "lossy", 0, 2)]
