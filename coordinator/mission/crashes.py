@@ -11,11 +11,14 @@ back (a window with no end means never).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
-from netsim.faults import FaultSchedule, Window
+from netsim.errors import FaultError
+from netsim.faults import Crash, Disconnect, FaultSchedule, Window, fault_from_dict
+from netsim.messages import FaultAction
 
-__all__ = ["NETSIM_PART", "DownPlan", "crash_plan", "disconnect_plan"]
+__all__ = ["NETSIM_PART", "DownPlan", "crash_plan", "disconnect_plan", "live_command"]
 
 #: The part index a disconnect of the netsim's container has (agents are 0..N-1).
 NETSIM_PART = -1
@@ -64,3 +67,26 @@ def disconnect_plan(schedule: FaultSchedule | None) -> DownPlan:
     if schedule is None:
         return DownPlan([])
     return DownPlan([(NETSIM_PART if d.netsim else int(d.agent or 0), d.window, d.name) for d in schedule.disconnects()])
+
+
+def live_command(action: str, argument: str, n_agents: int, crashes: DownPlan, disconnects: DownPlan | None) -> None:
+    """Take on a live :class:`~netsim.messages.FaultCommand` (the one the netsim hears too).
+
+    A crash it adds to ``crashes``; a disconnect to ``disconnects`` (None: the runtime has no
+    containers, and ``coopsearch fault`` refuses it there); a clear ends the named faults of
+    both. One the netsim would refuse changes nothing here either (it will not show in its log
+    as applied); every other kind is the radio's alone.
+    """
+    if action == FaultAction.CLEAR:
+        for plan in (crashes, disconnects):
+            if plan is not None:
+                plan.clear(argument)
+        return
+    try:
+        fault = fault_from_dict(json.loads(argument), "fault", n_agents)
+    except (ValueError, FaultError):
+        return
+    if isinstance(fault, Crash):
+        crashes.add(fault.agent, fault.window, fault.name)
+    elif isinstance(fault, Disconnect) and disconnects is not None:
+        disconnects.add(NETSIM_PART if fault.netsim else int(fault.agent or 0), fault.window, fault.name)

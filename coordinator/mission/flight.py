@@ -8,7 +8,6 @@ boundaries a schedule's crash faults name — and collect what the netsim and th
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -16,11 +15,9 @@ from typing import Any
 import numpy as np
 
 from coordinator.errors import CoordinatorError
-from netsim.errors import FaultError
-from netsim.faults import Crash, fault_from_dict
 from scenario import ScenarioError
 
-from .crashes import crash_plan, disconnect_plan
+from .crashes import crash_plan, disconnect_plan, live_command
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
@@ -114,17 +111,8 @@ def fly(
             return events
 
         def on_fault(action: str, argument: str) -> None:
-            # The same command the netsim validated and applies; one it refused changes nothing
-            # here either (it will not show in its log as applied).
-            if action == "clear":
-                crashes.clear(argument)
-                return
-            try:
-                fault = fault_from_dict(json.loads(argument), "fault", setup.world.n_vehicles)
-            except (ValueError, FaultError):
-                return
-            if isinstance(fault, Crash):
-                crashes.add(fault.agent, fault.window, fault.name)
+            live_command(action, argument, setup.world.n_vehicles, crashes,
+                         disconnects if team.can_disconnect else None)
 
         clock = StageClock(
             mission=team.mission, stages=setup.stages, world=setup.world, budget_s=budget_s,

@@ -104,7 +104,8 @@ class ZenohTeam:
             raise LaunchError(f"agents {silent} did not say Hello within {timeout_s:.0f} s")
         tr.poll(0.05)  # their start positions (telemetry) reach the netsim on the same path
         self._hellos = clock.hellos
-        registry.register(self.mission, self.endpoint, self.key)  # for `coopsearch fault MISSION ...`
+        registry.register(self.mission, self.endpoint, self.key,  # for `coopsearch fault MISSION ...`
+                          can_disconnect=self.can_disconnect)
         self._registered = True
         return time.monotonic() - self._t0
 

@@ -1,8 +1,9 @@
 """Running missions on this machine, so that ``coopsearch fault MISSION ...`` can find one.
 
 A mission that spawns its processes writes ``<runtime dir>/<mission>.json`` — the router
-endpoint, the coordinator's pid and the mission key (hex) — readable by its user only
-(directory 0700, file 0600), and removes it when it ends. The runtime directory is
+endpoint, the coordinator's pid, the mission key (hex) and whether its parts run in containers
+(``can_disconnect``) — readable by its user only (directory 0700, file 0600), and removes it
+when it ends. The runtime directory is
 ``$COOPSEARCH_RUNTIME_DIR``, else ``$XDG_RUNTIME_DIR/coopsearch``, else
 ``/tmp/coopsearch-<uid>``.
 """
@@ -35,12 +36,13 @@ def runtime_dir() -> Path:
     return d
 
 
-def register(mission: str, endpoint: str, key: bytes | None) -> Path:
-    """Record a running mission; returns the file written."""
+def register(mission: str, endpoint: str, key: bytes | None, *, can_disconnect: bool = False) -> Path:
+    """Record a running mission; returns the file written. ``can_disconnect``: its parts run
+    in containers that a disconnect fault can take off the network."""
     validate_mission(mission)
     path = runtime_dir() / f"{mission}.json"
     data = {"mission": mission, "endpoint": endpoint, "pid": os.getpid(),
-            "key": None if key is None else key.hex()}
+            "key": None if key is None else key.hex(), "can_disconnect": can_disconnect}
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         json.dump(data, fh)

@@ -61,7 +61,7 @@ def private_registry(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (["m", "partition", "0,1"], "partition: expected GROUP"),
     (["m", "partition", "0,1", ","], "empty group"),
     (["m", "link-down", "1", "2", "--jitter", "0.1"], "--jitter applies to delay only"),
-    (["m", "loss", "0.1", "--one-way"], "--one-way applies to link-down only"),
+    (["m", "loss", "0.1", "--one-way"], "--one-way applies to link-down, and to one link"),
     (["m", "partition", "0", "1", "--link", "0", "1"], "--link applies to loss"),
     (["m", "link-up", "1", "2", "--for-stages", "2"], "acts at once"),
     (["m", "clear", "x", "--name", "y"], "give the name once"),
@@ -94,8 +94,8 @@ def test_list_without_missions(capsys: pytest.CaptureFixture[str], private_regis
 
 
 def _ns(action: str, *values: str, **opts: Any) -> argparse.Namespace:
-    base = dict(action=action, values=list(values), link=None, one_way=False, jitter=None, name=None,
-                for_stages=None, until_stage=None, from_stage=None, now=False)
+    base = dict(action=action, values=list(values), link=None, one_way=False, jitter=None, gap=None, loss_good=None,
+                loss_bad=None, name=None, for_stages=None, until_stage=None, from_stage=None, now=False)
     return argparse.Namespace(**{**base, **opts})
 
 
