@@ -293,7 +293,12 @@ def format_plane_mission(report: PlaneMissionReport) -> str:
     if cen:
         lines.append(f"team targets {cen['team_targets']}, total length {cen['total_length_km']:.2f} km")
     m = j["messages"]["totals"]
-    lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['bytes']} bytes")
+    lines.append(f"radio: {m['sent']} sent, {m['delivered']} delivered, {m['dropped_fault']} dropped (faults), "
+                 f"{m['bytes']} bytes")
+    if report.faulty:
+        f = j["faults"]
+        lines.append(f"faults: {len(f['applied'])} radio fault events, {len(f['coordinator'])} process events; "
+                     f"{f['note']}")
     if j["stage_latency_s"] is not None:
         lines.append(f"latency {1e3 * j['stage_latency_s']:.1f} ms; startup {j['startup_s']:.2f} s")
     return "\n".join(lines)

@@ -4,6 +4,11 @@ Each agent computes its own k best Voronoi paths and what its own sensor would s
 them; the protocol chooses one path per UAV by message passing (candidate geometry
 travels as explicit samples). :class:`PlaneMissionReport` compares the choices with the
 centralised plan over the same candidate sets (:func:`coordinator.central.plane.simulate_plane`).
+
+Radio faults (a schedule, or ``coopsearch fault``) apply as on the lattice, and the report lists
+them as the lattice's does; but the no-violation argument of ``docs/faults.md`` is the
+lattice's alone (a plane UAV has no contingency that keeps its spacings), so the report says
+so (:data:`FAULTS_NOTE`) instead of claiming any safety under them.
 """
 
 from __future__ import annotations
@@ -22,7 +27,11 @@ if TYPE_CHECKING:
     from planners.plane.candidates import VehicleCandidates
     from planners.plane.world import PlaneWorld
 
-__all__ = ["PlaneMissionReport", "choice_of"]
+__all__ = ["FAULTS_NOTE", "PlaneMissionReport", "choice_of"]
+
+#: What the report's ``faults`` says of the faults' consequences.
+FAULTS_NOTE = ("the no-violation argument of docs/faults.md covers lattice missions only: "
+               "under faults, a plane mission is measured, not guaranteed safe")
 
 
 @dataclass
@@ -41,11 +50,31 @@ class PlaneMissionReport:
     wall_s: float
     plane: PlaneWorld | None = None
     candidates: Sequence[VehicleCandidates] = ()
+    faults_file: str | None = None
 
     @property
     def matches_centralised(self) -> bool:
         ref = None if self.centralised is None else list(self.centralised.choices)
         return ref is not None and self.choices == ref
+
+    def faults(self) -> dict[str, Any]:
+        """The faults as the lattice report has them (netsim log, effects, live commands, the
+        coordinator's crash events), and that the safety argument does not cover them."""
+        return {
+            "schedule": self.faults_file,
+            "applied": self.netsim.get("applied", []),
+            "effects": self.netsim.get("faults", []),
+            "commands": self.netsim.get("commands", []),
+            "coordinator": [{"stage": self.record.stage, "event": e} for e in self.record.events],
+            "covered_by_safety_argument": False,
+            "note": FAULTS_NOTE,
+        }
+
+    @property
+    def faulty(self) -> bool:
+        """Whether any fault was scheduled, applied or commanded."""
+        f = self.faults()
+        return bool(f["schedule"] or f["applied"] or f["commands"] or f["coordinator"])
 
     def to_json(self) -> dict[str, Any]:
         totals = self.netsim.get("totals", {})
@@ -65,6 +94,7 @@ class PlaneMissionReport:
             "messages_by_kind": self.netsim.get("kinds", {}),
             "stage_latency_s": None if rec.last_commit_at is None else rec.last_commit_at - rec.started_at,
             "contingency": sorted(n for n, f in rec.contingency.items() if f),
+            "faults": self.faults(),
             "rejected": self.netsim.get("rejected", {}),
             "processes": self.processes,
             "transport": self.transport,
@@ -72,7 +102,6 @@ class PlaneMissionReport:
             "startup_s": self.startup_s,
             "wall_s": self.wall_s,
         }
-
 
     def _world(self) -> dict[str, Any]:
         """The ``"world"`` object (:func:`coordinator.central.plane.plane_world_json`); just its kind

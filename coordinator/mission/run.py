@@ -64,7 +64,7 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
     Raises
     ------
     ScenarioError
-        A field too short for ``stages``, a bad fault schedule, or faults for a plane scenario.
+        A field too short for ``stages``, or a bad fault schedule.
     """
     world = team_world(scenario)
     n_stages = world.stages if stages is None else stages
@@ -77,8 +77,6 @@ def mission_setup(scenario: Scenario, *, stages: int | None = None, mission: str
         raise ScenarioError("plane scenarios are planned in one stage (L = 1)", source="command line", key="--stages")
     schedule = None
     if faults is not None:
-        if world.kind is not WorldKind.LATTICE:
-            raise ScenarioError("fault schedules apply to lattice missions", source="command line", key="--faults")
         try:
             schedule = FaultSchedule.from_toml_file(faults, world.n_vehicles)
         except (FaultError, NetsimError) as exc:
@@ -200,7 +198,8 @@ def _plane_report(scenario: Scenario, setup: TeamSetup, algorithm: str, flight: 
     except InfeasibleError:
         centralised = None
     return PlaneMissionReport(algorithm, flight.transport, flight.mission, choices, centralised, rec, flight.netsim,
-                              flight.processes, flight.startup_s, wall_s, plane=world.plane, candidates=cands)
+                              flight.processes, flight.startup_s, wall_s, plane=world.plane, candidates=cands,
+                              faults_file=setup.faults_path)
 
 
 _REPORTS: dict[WorldKind, Callable[[Scenario, TeamSetup, str, Flight, float], Any]] = {
