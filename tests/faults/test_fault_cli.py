@@ -13,9 +13,15 @@ itself.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import re
+import secrets
+import select
 import subprocess
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -280,3 +286,62 @@ def test_a_live_crash_kills_the_agent_and_restarts_it_after_its_window(tmp_path:
     assert applied[("crash-2", "start")] == s1 and applied[("crash-2", "end")] == s1 + 3
     assert set(range(s1, s1 + 3)) <= set(report["contingency_stages"]["2"])
     assert report["violations"] == []
+
+
+# --------------------------------------------------------------------------- a router with user/password
+
+ROOT = Path(__file__).resolve().parents[2]
+ZENOH = ROOT / "deploy" / "zenoh"
+
+
+@contextlib.contextmanager
+def _usrpwd_netsim(tmp_path: Path, mission: str, key: bytes) -> Iterator[str]:
+    """A netsim of 3 agents whose router requires a user and password (``deploy/zenoh``); its endpoint."""
+    from netsim.zenoh_transport import free_tcp_port
+
+    key_file = tmp_path / "mission.key"
+    key_file.write_text(key.hex())
+    key_file.chmod(0o600)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("COOPSEARCH_KEY")}
+    for _ in range(3):
+        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        with subprocess.Popen([sys.executable, "-m", "netsim.relay", "--listen", endpoint, "--mission", mission,
+                               "--agents", "3", "--comm-range", "10", "--key-file", str(key_file),
+                               "--zenoh-config", str(ZENOH / "router-usrpwd.json5"), "--watch-stdin"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                              cwd=ROOT) as p:  # cwd: the example's dictionary path is relative
+            try:
+                ready, _, _ = select.select([p.stdout], [], [], 30.0)
+                line = p.stdout.readline().decode() if ready else ""  # type: ignore[union-attr]
+                if line.startswith("READY"):
+                    yield endpoint
+                    return
+                p.kill()
+                err = p.communicate(timeout=10)[1].decode()
+                if "in use" not in err:
+                    raise AssertionError(f"the netsim did not start: {line!r} {err[-600:]}")
+            finally:
+                if p.poll() is None:
+                    p.kill()
+    raise AssertionError("no free port")
+
+
+def test_zenoh_config_reaches_a_router_that_requires_a_password(tmp_path: Path, private_registry: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    mission, key = "tfauth" + secrets.token_hex(3), secrets.token_bytes(32)
+    client = str(ZENOH / "client-usrpwd.json5")
+    with _usrpwd_netsim(tmp_path, mission, key) as endpoint:
+        registry.register(mission, endpoint, key)  # as its coordinator would (this process's pid)
+        code, out, err = _run(capsys, mission, "loss", "0.1", "--timeout", "1")
+        assert code == 1 and out == "" and f"cannot reach mission {mission!r}" in err, err
+        code, out, err = _run(capsys, mission, "loss", "0.1", "--zenoh-config", client)
+        assert code == 0 and err == "" and "(name 'loss')" in out, err
+        code, out, err = _run(capsys, mission, "reorder", "0.2", "0.001", "--zenoh-config", client)
+        assert code == 0 and err == "" and "(name 'reorder')" in out, err
+        code, out, err = _run(capsys, mission, "burst-loss", "0.1", "0.5", "--link", "0", "1", "--zenoh-config", client)
+        assert code == 0 and "(name 'burst-loss-0-1')" in out, err
+        code, out, err = _run(capsys, mission, "clear", "nosuchname", "--zenoh-config", client)
+        assert code == 2 and out == "" and "no fault named 'nosuchname'" in err, err
+        code, out, err = _run(capsys, mission, "clear", "reorder", "--zenoh-config", client)
+        assert code == 0 and "(1 fault ended)" in out, err
+    registry.unregister(mission)
