@@ -110,7 +110,7 @@ class ZenohTeam:
         self._hellos = clock.hellos
         # For `coopsearch fault MISSION ...`: it signs as the coordinator, and checks the netsim's
         # statistics with the same key.
-        registry.register(self.mission, self.endpoint, self._stats_key())
+        registry.register(self.mission, self.endpoint, self._stats_key(), can_disconnect=self.can_disconnect)
         self._registered = True
         return time.monotonic() - self._t0
 
