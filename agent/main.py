@@ -117,6 +117,8 @@ def run(args: argparse.Namespace) -> int:
                 gone.pop(role, None)
             else:
                 gone[role] = time.monotonic()
+        elif role == "agent":
+            runner.peer(role, ident, alive)  # a neighbour whose token went reads as a link down
 
     def finished() -> bool:
         if "coordinator" in gone:
