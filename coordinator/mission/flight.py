@@ -20,7 +20,7 @@ from netsim.errors import FaultError
 from netsim.faults import Crash, fault_from_dict
 from scenario import ScenarioError
 
-from .crashes import crash_plan, disconnect_plan
+from .crashes import NETSIM_PART, crash_plan, disconnect_plan
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
@@ -102,7 +102,12 @@ def fly(
             kill, restart = crashes.actions(k, t)
             cut, restore = disconnects.actions(k, t)
             events = [e for e in (team.crash(i) for i in kill) if e is not None]
-            events += [e for e in (team.disconnect(p) for p in cut) if e is not None]
+            for p in cut:
+                event = team.disconnect(p)
+                if event is not None:
+                    # Off the network, not dead: its stages wait for it as for a late commit.
+                    clock.expect_back(range(setup.world.n_vehicles) if p == NETSIM_PART else [p])
+                    events.append(event)
             if kill:
                 team.after_crashes()
             for i in restart:
@@ -131,7 +136,7 @@ def fly(
             grace_s=team.grace_s(budget_s), period_s=period_s, key=team.key, on_stage=on_stage,
             algorithm=algorithm, before_stage=before_stage, on_fault=on_fault,
         )
-        clock.bind(team.connect(clock.handle))
+        clock.bind(team.connect(clock.handle, clock.peer))
         startup = team.await_ready(clock, ready_timeout_s)
         t0 = team.now()
         clock.start()

@@ -21,7 +21,7 @@ from agent.runner import AgentRunner
 from agent.worlds import own_world
 from netsim.faults import FaultSchedule
 from netsim.memory import MemoryNetwork
-from netsim.transport import Handler, Node, Transport
+from netsim.transport import Handler, Node, PeerHandler, Transport
 from planners import LatticeSpec
 from scenario.world import LatticeTeam
 
@@ -102,9 +102,10 @@ class MemoryTeam:
         runner.bind(self.attach_agent(index, runner))
         return runner
 
-    def connect(self, handler: Handler) -> Transport:
+    def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
         assert self.net is not None
-        return self.net.attach(Node.coordinator(), handler)
+        # A crashed agent's node leaves the network: the coordinator sees it gone one hop later.
+        return self.net.attach(Node.coordinator(), handler, peer_handler)
 
     def grace_s(self, budget_s: float) -> float:
         return budget_s * 0.5

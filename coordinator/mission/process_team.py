@@ -22,7 +22,7 @@ from typing import Any
 from coordinator.errors import CoordinatorError
 from netsim.errors import NetsimError
 from netsim.messages import load_key
-from netsim.transport import Handler, Node, Transport
+from netsim.transport import Handler, Node, PeerHandler, Transport
 
 from . import registry
 from .launcher import Child, LaunchError, Processes
@@ -71,12 +71,12 @@ class ZenohTeam:
     def start(self, setup: TeamSetup) -> None:
         self.n = setup.world.n_vehicles
 
-    def connect(self, handler: Handler) -> Transport:
+    def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
         from netsim.zenoh_transport import ZenohTransport
 
         try:
             self._transport = ZenohTransport(self.mission, Node.coordinator(), self.endpoint, handler,
-                                             connect_timeout=self._connect_timeout_s,
+                                             peer_handler=peer_handler, connect_timeout=self._connect_timeout_s,
                                              config_file=self.zenoh_config)
         except NetsimError as exc:
             raise LaunchError(f"cannot reach the netsim at {self.endpoint}: {exc}") from exc

@@ -7,16 +7,21 @@ of what it committed; an agent that committed nothing by the coordinator's deadl
 (crashed, or cut off) is flown on its contingency by its autopilot, by the world adapter's
 rule (:meth:`scenario.world.TeamWorld.roll`) that the agent itself follows.
 
-Timing: as fast as possible (the next stage starts when every agent has committed) or
-every ``period_s`` seconds; either way a stage ends at the latest ``budget_s + grace_s``
-after it started.
+Timing: as fast as possible (the next stage starts when the stage before has ended) or
+every ``period_s`` seconds. A stage ends once every agent has committed or is known gone, and
+at the latest ``budget_s + grace_s`` after it started. An agent is known gone when its Zenoh
+liveliness token (``alive/agent/<i>``; the in-memory network's equivalent) has gone while the
+netsim's is there: a crashed process commits nothing, and its neighbours see the same token
+go, so waiting out the deadline for it would change nothing but the time lost. An agent whose
+part a disconnect fault took off the network is not counted gone until its token has come back
+and gone again: it is expected back, and a stage waits for it as for any late commit.
 """
 
 from __future__ import annotations
 
 import json
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,6 +69,9 @@ class StageRecord:
         1 where the agent's segment fell back to the exact optimum.
     events : list of str
         What the coordinator did before the stage (crashes, restarts, rejoins).
+    gone : list of int
+        Missing agents known gone (their liveliness token away) when the stage ended; the
+        stage did not wait out its deadline for them.
     """
 
     stage: int
@@ -77,6 +85,7 @@ class StageRecord:
     links: dict[int, tuple[int, int]] = field(default_factory=dict)
     attempt: dict[int, int] = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
+    gone: list[int] = field(default_factory=list)
 
 
 class StageClock:
@@ -110,6 +119,9 @@ class StageClock:
     A Hello from an agent once the mission has started (a restarted process) is
     answered, just before the next stage, by a :class:`Rejoin` with its UAV's position
     and contingency, so it plans again from that stage.
+
+    Bind it to a transport whose peer handler is :meth:`peer`, so that a stage ends as soon as
+    the agents that did not commit are known gone (see the module docstring).
     """
 
     def __init__(
@@ -162,6 +174,9 @@ class StageClock:
         self._await_timer: Timer | None = None
         self._prepared: int | None = None
         self._events: list[str] = []
+        self.gone: set[int] = set()  # agents whose liveliness token went and has not come back
+        self.expected: set[int] = set()  # agents off the network for a while: not gone until back
+        self.netsim_up = False
 
     def bind(self, transport: Transport) -> None:
         """Attach the transport (built with :meth:`handle` as its handler)."""
@@ -182,6 +197,16 @@ class StageClock:
     def await_hello(self, agent: int) -> None:
         """Hold the next stage until ``agent`` (a restarted process) has said Hello."""
         self.awaiting.add(agent)
+
+    def expect_back(self, agents: Iterable[int]) -> None:
+        """``agents`` are off the network for a while (a disconnect fault): until each one's
+        liveliness token has come back, its absence does not end a stage."""
+        self.expected.update(agents)
+
+    def known_gone(self) -> set[int]:
+        """Agents known gone: their token went while the netsim's is there, and they are not
+        expected back."""
+        return self.gone - self.expected if self.netsim_up else set()
 
     def _begin(self, k: int) -> None:
         assert self.transport is not None
@@ -215,6 +240,9 @@ class StageClock:
                          algorithm=self.algorithm, final=k + 1 >= self.stages)
         self.transport.publish("stage", encode(msg, self.key))
         self._timer = self.transport.call_later(self.budget_s + self.grace_s, lambda: self._deadline(k))
+        if self.known_gone():
+            # Nobody may be left to commit: look again once this call has returned.
+            self.transport.call_later(0.0, lambda: self._settle(k))
 
     def _give_up(self, k: int) -> None:
         self._await_timer = None
@@ -227,6 +255,14 @@ class StageClock:
         if self.current is not None and self.current.stage == k and self.current.finished_at is None:
             self._finish()
 
+    def _settle(self, k: int | None = None) -> None:
+        """End the current stage (``k`` if given) if every agent has committed or is known gone."""
+        rec = self.current
+        if rec is None or rec.finished_at is not None or (k is not None and rec.stage != k):
+            return
+        if len(rec.plans) == self.n or all(n in rec.plans for n in set(range(self.n)) - self.known_gone()):
+            self._finish()
+
     def _finish(self) -> None:
         assert self.transport is not None and self.current is not None
         rec = self.current
@@ -234,6 +270,7 @@ class StageClock:
         if self._timer is not None:
             self._timer.cancel()
         nxt = np.empty((self.n, self._dim))
+        gone = self.known_gone()
         # A Rejoin that no commit followed may have been lost: the next unsynced Hello asks again.
         self._rejoin_sent &= set(rec.plans)
         for n in range(self.n):
@@ -242,6 +279,8 @@ class StageClock:
                 rec.plans[n] = self.contingency[n]
                 rec.contingency[n] = True
                 rec.detail[n] = "no commit: autopilot flew the contingency"
+                if n in gone:
+                    rec.gone.append(n)
             plan = rec.plans[n]
             nxt[n] = plan[0]
             self.contingency[n] = self.world.roll(plan, 1)
@@ -261,6 +300,20 @@ class StageClock:
             self.transport.call_later(delay, lambda: self._begin(k))
 
     # -- inbound -----------------------------------------------------------------------
+
+    def peer(self, role: str, ident: int, alive: bool) -> None:
+        """Transport peer handler: the liveliness of the agents and of the netsim."""
+        if role == "netsim" and ident == 0:
+            self.netsim_up = alive
+        elif role == "agent" and 0 <= ident < self.n:
+            if alive:
+                self.gone.discard(ident)
+                self.expected.discard(ident)
+            else:
+                self.gone.add(ident)
+        else:
+            return
+        self._settle()
 
     def handle(self, channel: str, payload: bytes) -> None:
         """Transport handler."""
@@ -309,6 +362,7 @@ class StageClock:
         assert self.transport is not None
         rec.plans[msg.sender] = msg.plan
         self._rejoin_sent.discard(msg.sender)
+        self.expected.discard(msg.sender)  # back on the network
         rec.contingency[msg.sender] = msg.contingency
         rec.detail[msg.sender] = msg.detail
         rec.links[msg.sender] = (msg.left_link, msg.right_link)
@@ -321,5 +375,4 @@ class StageClock:
                 self.agent_rejected[msg.sender] = counts
         rec.attempt[msg.sender] = msg.attempt
         rec.last_commit_at = self.transport.now()
-        if len(rec.plans) == self.n:
-            self._finish()
+        self._settle()

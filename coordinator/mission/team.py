@@ -18,7 +18,7 @@ clock, crash handling and the report are written once for every runtime:
 The life of a team, as :func:`~coordinator.mission.run.fly` calls it::
 
     team.start(setup)                  # bring up the netsim and the agents
-    transport = team.connect(handler)  # the coordinator's own transport, for the stage clock
+    transport = team.connect(handler, peer)  # the coordinator's own transport, for the stage clock
     team.await_ready(clock)            # every agent has said Hello
     clock.start(); team.run(until=lambda: clock.done, timeout_s=...)
     stats = team.finish()              # the netsim's statistics, once the last messages settled
@@ -33,7 +33,7 @@ from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Protocol
 
 from netsim.faults import FaultSchedule
-from netsim.transport import Handler, Transport
+from netsim.transport import Handler, PeerHandler, Transport
 from scenario.world import TeamWorld
 
 if TYPE_CHECKING:
@@ -126,8 +126,9 @@ class Team(Protocol):
     def start(self, setup: TeamSetup) -> None:
         """Bring up the netsim and one agent per UAV (or check that they are there)."""
 
-    def connect(self, handler: Handler) -> Transport:
-        """The coordinator's transport, delivering to ``handler``."""
+    def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
+        """The coordinator's transport, delivering messages to ``handler`` and the liveliness of
+        the agents and the netsim to ``peer_handler``."""
 
     def grace_s(self, budget_s: float) -> float:
         """How long after a stage's deadline the coordinator waits for late commits."""

@@ -12,7 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from _faults_common import write_faults
 from _process_common import MissionRun, gaps_ok, lattice_files
+
+from coordinator.mission import SpawnedTeam, StageRecord, run_mission
+from scenario import load_scenario
 
 pytestmark = pytest.mark.processes
 
@@ -114,3 +118,20 @@ def test_a_restarted_agent_is_rejoined_once(tmp_path: Path) -> None:
     rejoined = [e for e in report["faults"]["coordinator"]
                 if e["event"] == "agent 1 rejoined" and e["stage"] >= faults[0]["from_stage"]]
     assert [e["stage"] for e in rejoined] == [3], report["faults"]["coordinator"]
+
+
+def test_stages_with_a_crashed_agent_do_not_wait_for_its_deadline(tmp_path: Path) -> None:
+    """A SIGKILLed agent's liveliness token is gone in milliseconds: its neighbours read their
+    links down at once and the coordinator ends each stage with the last live commit, far
+    below the deadline (5 s; half of it is the bound, for a loaded machine)."""
+    deadline_s, stages = 5.0, 4
+    scenario = lattice_files(tmp_path, 3, stages=stages, seed=3)
+    faults = write_faults(tmp_path / "crash.toml", [{"kind": "crash", "agent": 1, "from_stage": 1}])
+    records: list[StageRecord] = []
+    report = run_mission(load_scenario(scenario), "optimal", team=SpawnedTeam(), stages=stages, budget_s=deadline_s,
+                         faults=faults, on_stage=records.append)
+    assert [r.missing for r in records] == [[], [1], [1], [1]]
+    assert [r.gone for r in records[1:]] == [[1]] * 3
+    for r in records[1:]:
+        assert r.finished_at is not None and r.finished_at - r.started_at < deadline_s / 2, (r.stage, r.finished_at)
+    assert report.violations() == []
