@@ -14,7 +14,6 @@ from __future__ import annotations
 import atexit
 import secrets
 import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +25,7 @@ from netsim.transport import Handler, Node, PeerHandler, Transport
 
 from . import registry
 from .launcher import Child, LaunchError, Processes
+from .pair_dirs import make_pair_dir
 from .stage_clock import StageClock
 from .team import TeamSetup
 
@@ -224,7 +224,7 @@ class SpawnedTeam(ZenohTeam):
         self._t0 = time.monotonic()
         self._procs = procs = Processes(env={"COOPSEARCH_KEY": self.key.hex()})
         # What every agent would compute alike at start-up, computed once and shared.
-        self._pair_dir = tempfile.mkdtemp(prefix="coopsearch-pairs-")
+        self._pair_dir = make_pair_dir()  # and remove those of coordinators killed with SIGKILL
         atexit.register(shutil.rmtree, self._pair_dir, True)  # also when the mission fails
         setup.world.share_precomputed(self._pair_dir)
         self.endpoint = self._endpoint or f"tcp/127.0.0.1:{free_tcp_port()}"
