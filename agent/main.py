@@ -160,7 +160,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m agent.main``: the same as ``coopsearch agent``."""
     p = argparse.ArgumentParser(prog="coopsearch agent", description="one coopsearch UAV")
     configure_parser(p)
-    return run(p.parse_args(argv))
+    try:
+        return run(p.parse_args(argv))
+    except KeyboardInterrupt:  # Ctrl-C to a mission's process group reaches its agents too
+        return 130
 
 
 if __name__ == "__main__":

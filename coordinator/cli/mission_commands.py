@@ -84,9 +84,10 @@ def mission_team(args: argparse.Namespace) -> Team:
 
 def _run_mission(args: argparse.Namespace) -> int:
     from coordinator.cli import output
+    from coordinator.cli.interrupts import sigterm_interrupts
     from coordinator.cli.output import format_mission, format_plane_mission
     from coordinator.cli.progress import Progress
-    from coordinator.mission import PlaneMissionReport, run_mission
+    from coordinator.mission import MissionInterrupted, PlaneMissionReport, run_mission
 
     _positive("--period", args.period)
     _positive("--deadline", args.deadline)
@@ -106,23 +107,32 @@ def _run_mission(args: argparse.Namespace) -> int:
         recorder = MissionRecordingProcess(target, args.algorithm)
     stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
+    interrupted: MissionInterrupted | None = None
     try:
-        result = run_mission(
-            scenario, args.algorithm, team=team, stages=args.stages, mission=args.mission,
-            period_s=args.period, budget_s=args.deadline, faults=args.faults, seed=args.seed,
-            on_stage=(lambda rec: bar.advance()) if bar is not None else None, recorder=recorder,
-        )
+        with sigterm_interrupts():
+            result = run_mission(
+                scenario, args.algorithm, team=team, stages=args.stages, mission=args.mission,
+                period_s=args.period, budget_s=args.deadline, faults=args.faults, seed=args.seed,
+                on_stage=(lambda rec: bar.advance()) if bar is not None else None, recorder=recorder,
+            )
+    except MissionInterrupted as exc:  # after a stage or more: report those, then end as interrupted
+        result, interrupted = exc.report, exc
     finally:
         if bar is not None:
             bar.close()
     if args.report:
         _write_report(args.report, output.dumps(result.to_json()))
     if args.json:
-        print(output.dumps(result.to_json()))
+        print(output.dumps(result.to_json()), flush=True)
     elif isinstance(result, PlaneMissionReport):
         print(format_plane_mission(result))
     else:
         print(format_mission(result))
+    if interrupted is not None:
+        if not args.json:
+            flown = 1 if isinstance(result, PlaneMissionReport) else result.stages
+            print(f"interrupted: the report covers the {flown} stage(s) flown of {stages}", flush=True)
+        raise interrupted  # exit status 130, as for any interrupt
     if args.figure:
         from coordinator.cli.figure_commands import write_figure
 

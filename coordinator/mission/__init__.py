@@ -23,7 +23,7 @@ from .memory_team import MemoryTeam, run_lattice_memory_mission
 from .plane_report import PlaneMissionReport
 from .process_team import HandStartedTeam, SpawnedTeam, ZenohTeam
 from .report import MESSAGE_COUNTERS, MissionReport
-from .run import PROTOCOL_ALGORITHMS, mission_setup, run_mission
+from .run import PROTOCOL_ALGORITHMS, MissionInterrupted, mission_setup, run_mission
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
@@ -44,6 +44,7 @@ __all__ = [
     "PlaneMissionReport",
     "MESSAGE_COUNTERS",
     "PROTOCOL_ALGORITHMS",
+    "MissionInterrupted",
     "mission_setup",
     "run_mission",
 ]

@@ -24,7 +24,10 @@ from .crashes import NETSIM_PART, crash_plan, disconnect_plan
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
-__all__ = ["Flight", "fly", "mission_timeout_s"]
+__all__ = ["INTERRUPTED_STATS_TIMEOUT_S", "Flight", "FlightInterrupted", "fly", "mission_timeout_s"]
+
+#: How long an interrupted flight asks the netsim for what it counted so far, seconds.
+INTERRUPTED_STATS_TIMEOUT_S = 1.0
 
 
 @dataclass
@@ -64,6 +67,17 @@ class Flight:
     coordinator_rejected: dict[str, int]
 
 
+class FlightInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or a SIGTERM the command line turns into one) after at least one stage: the team
+    is closed, and :attr:`flight` holds the stages flown so far.
+
+    A :class:`KeyboardInterrupt`, so that whoever does not look for it sees the interrupt."""
+
+    def __init__(self, flight: Flight) -> None:
+        super().__init__()
+        self.flight = flight
+
+
 def mission_timeout_s(stages: int, budget_s: float, period_s: float | None) -> float:
     """How long a whole mission may take before it is declared stuck."""
     return stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
@@ -86,8 +100,12 @@ def fly(
     CoordinatorError
         A part that fails to start, agents that never say Hello, or a mission that does
         not finish within :func:`mission_timeout_s`.
+    FlightInterrupted
+        Interrupted after at least one stage: the flight so far (before that, the
+        :class:`KeyboardInterrupt` itself).
     """
     crashes, disconnects = crash_plan(setup.faults), disconnect_plan(setup.faults)
+    interrupted: KeyboardInterrupt | None = None
     if disconnects and not team.can_disconnect:
         raise ScenarioError("disconnect faults are real network faults: they need the container runtime (--runtime docker)",
                             source=setup.faults_path or "faults", key="kind")
@@ -139,16 +157,28 @@ def fly(
         clock.bind(team.connect(clock.handle, clock.peer))
         startup = team.await_ready(clock, ready_timeout_s)
         t0 = team.now()
-        clock.start()
-        limit = mission_timeout_s(setup.stages, budget_s, period_s)
-        if not team.run(lambda: clock.done, limit):
-            raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
-        netsim = team.finish()
+        try:
+            clock.start()
+            limit = mission_timeout_s(setup.stages, budget_s, period_s)
+            if not team.run(lambda: clock.done, limit):
+                raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
+            netsim = team.finish()
+        except KeyboardInterrupt as exc:
+            if not clock.records:
+                raise
+            interrupted = exc
+            # What the netsim counted so far, if it still answers (the same Ctrl-C may stop it).
+            netsim = team.stats_now(INTERRUPTED_STATS_TIMEOUT_S)
         elapsed = team.now() - t0
         agents = team.agent_reports(clock)
         processes = team.processes()
     finally:
         team.close()
-    trajectory = setup.world.report_trajectory(np.stack(clock.trajectory))
-    return Flight(trajectory, clock.records, netsim, agents, processes, startup, elapsed, team.mission,
-                  team.transport_name, dict(clock.rejected))
+    # A stage that was ending when the interrupt came may have its row but not its record yet.
+    flown = len(clock.records)
+    trajectory = setup.world.report_trajectory(np.stack(clock.trajectory[:flown + 1]))
+    flight = Flight(trajectory, clock.records[:flown], netsim, agents, processes, startup, elapsed, team.mission,
+                    team.transport_name, dict(clock.rejected))
+    if interrupted is not None:
+        raise FlightInterrupted(flight) from interrupted
+    return flight

@@ -151,6 +151,9 @@ class MemoryTeam:
         assert self.net is not None
         return self.net.stats()
 
+    def stats_now(self, timeout_s: float) -> dict[str, Any]:
+        return self.finish()
+
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         out = []
         for i, r in enumerate(self.runners):

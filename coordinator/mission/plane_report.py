@@ -41,6 +41,7 @@ class PlaneMissionReport:
     wall_s: float
     plane: PlaneWorld | None = None
     candidates: Sequence[VehicleCandidates] = ()
+    interrupted: bool = False
 
     @property
     def matches_centralised(self) -> bool:
@@ -61,6 +62,7 @@ class PlaneMissionReport:
                 "fallback": cen.plan.fallback,
             },
             "matches_centralised": self.matches_centralised,
+            "interrupted": self.interrupted,
             "messages": {"totals": {c: int(totals.get(c, 0)) for c in MESSAGE_COUNTERS}},
             "messages_by_kind": self.netsim.get("kinds", {}),
             "stage_latency_s": None if rec.last_commit_at is None else rec.last_commit_at - rec.started_at,

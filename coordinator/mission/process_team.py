@@ -138,6 +138,14 @@ class ZenohTeam:
         # (a flood on a 2-core machine takes its one worker for seconds) time to answer.
         return dict(self._transport.query_stats(timeout=STATS_TIMEOUT_S, key=self.key))
 
+    def stats_now(self, timeout_s: float) -> dict[str, Any]:
+        if self._transport is None:
+            return {}
+        try:
+            return dict(self._transport.query_stats(timeout=timeout_s, key=self.key))
+        except NetsimError:
+            return {}
+
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         return [{"rejected": clock.agent_rejected.get(i, {})} for i in range(self.n)]
 

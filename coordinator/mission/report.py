@@ -42,6 +42,7 @@ class MissionReport:
     lattice_field: Any = None
     faults_file: str | None = None
     coordinator_rejected: dict[str, int] = field(default_factory=dict)
+    interrupted: bool = False
 
     @property
     def stages(self) -> int:
@@ -156,6 +157,7 @@ class MissionReport:
         return {
             "algorithm": self.algorithm,
             "stages": self.stages,
+            "interrupted": self.interrupted,
             "trajectory": self.trajectory.tolist(),
             "team_return": self.team_return,
             "stage_returns": list(self.stage_returns),

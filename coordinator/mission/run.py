@@ -22,14 +22,23 @@ from planners import InfeasibleError
 from scenario import Scenario, ScenarioError
 from scenario.world import LatticeTeam, PlaneTeam, WorldKind, team_world
 
-from .flight import Flight, fly
+from .flight import Flight, FlightInterrupted, fly
 from .plane_report import PlaneMissionReport, choice_of
 from .process_team import SpawnedTeam
 from .report import MissionReport
 from .stage_clock import StageRecord
 from .team import AgentRecords, Team, TeamSetup
 
-__all__ = ["PROTOCOL_ALGORITHMS", "MissionRecorder", "run_mission", "mission_setup"]
+__all__ = ["PROTOCOL_ALGORITHMS", "MissionInterrupted", "MissionRecorder", "run_mission", "mission_setup"]
+
+
+class MissionInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or a SIGTERM the command line turns into one) after at least one stage:
+    :attr:`report` compares the stages flown so far, and says it was interrupted."""
+
+    def __init__(self, report: MissionReport | PlaneMissionReport) -> None:
+        super().__init__()
+        self.report = report
 
 
 class MissionRecorder(Protocol):
@@ -140,6 +149,9 @@ def run_mission(
         Bad arguments (exit status 2).
     CoordinatorError
         A part that fails to start, or a mission that does not finish.
+    MissionInterrupted
+        Ctrl-C after at least one stage: the report of the stages flown (before that, the
+        :class:`KeyboardInterrupt` itself).
     """
     _check_algorithm(algorithm)
     setup = mission_setup(scenario, stages=stages, mission=mission, faults=faults, seed=seed)
@@ -165,8 +177,13 @@ def _fly(scenario: Scenario, setup: TeamSetup, algorithm: str, team: Team | None
          budget_s: float, on_stage: Callable[[StageRecord], None] | None,
          ready_timeout_s: float) -> MissionReport | PlaneMissionReport:
     t0 = time.monotonic()
-    flight = fly(team if team is not None else SpawnedTeam(ready_timeout_s=ready_timeout_s), setup, algorithm,
-                 period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s)
+    try:
+        flight = fly(team if team is not None else SpawnedTeam(ready_timeout_s=ready_timeout_s), setup, algorithm,
+                     period_s=period_s, budget_s=budget_s, on_stage=on_stage, ready_timeout_s=ready_timeout_s)
+    except FlightInterrupted as exc:
+        report = _REPORTS[setup.world.kind](scenario, setup, algorithm, exc.flight, time.monotonic() - t0)
+        report.interrupted = True
+        raise MissionInterrupted(report) from exc
     wall = time.monotonic() - t0
     return _REPORTS[setup.world.kind](scenario, setup, algorithm, flight, wall)
 
@@ -177,7 +194,7 @@ def _lattice_report(scenario: Scenario, setup: TeamSetup, algorithm: str, flight
 
     world = setup.world
     assert isinstance(world, LatticeTeam)
-    centralised = simulate(scenario, algorithm, stages=setup.stages)
+    centralised = simulate(scenario, algorithm, stages=len(flight.records))  # fewer if interrupted
     returns = collected_returns(world.lattice_field, flight.trajectory)
     return MissionReport(algorithm, flight.transport, flight.mission, flight.trajectory, returns, centralised,
                          flight.records, flight.netsim, flight.processes, flight.startup_s, wall_s, flight.agents,

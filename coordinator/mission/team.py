@@ -22,6 +22,7 @@ The life of a team, as :func:`~coordinator.mission.run.fly` calls it::
     team.await_ready(clock)            # every agent has said Hello
     clock.start(); team.run(until=lambda: clock.done, timeout_s=...)
     stats = team.finish()              # the netsim's statistics, once the last messages settled
+                                       # (interrupted: team.stats_now(timeout_s), as they stand)
     team.close()                       # always: nothing of the team outlives the mission
 """
 
@@ -159,6 +160,10 @@ class Team(Protocol):
 
     def finish(self) -> dict[str, Any]:
         """The netsim's statistics, once the mission's last messages have settled."""
+
+    def stats_now(self, timeout_s: float) -> dict[str, Any]:
+        """The netsim's statistics as they stand (an interrupted mission), without waiting for
+        messages to settle; ``{}`` if it does not answer within ``timeout_s``."""
 
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         """Per agent: the counters and refusals it reported (``rejected``, ``counters``)."""

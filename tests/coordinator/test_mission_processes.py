@@ -16,11 +16,13 @@ beacons and planning messages, each acknowledged (by an Ack or the chain's answe
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import uuid
 from pathlib import Path
@@ -328,12 +330,15 @@ def _arg(cmd: str, flag: str) -> str:
     return words[words.index(flag) + 1]
 
 
-@pytest.mark.parametrize("target", ["process", "group"])
-def test_ctrl_c_mid_mission_exits_130_and_leaves_nothing(tag: str, tmp_path: Path, target: str) -> None:
+@pytest.mark.parametrize("target", ["process", "group", "sigterm"])
+def test_ctrl_c_mid_mission_reports_the_stages_flown_exits_130_and_leaves_nothing(tag: str, tmp_path: Path,
+                                                                                target: str) -> None:
     """SIGINT to the coopsearch process (or, like a terminal's Ctrl-C, to its whole process
-    group) once stage 0 has started: exit 130 and every child gone."""
+    group), or SIGTERM to it, once stage 0 has been flown: the JSON report of the stages flown
+    so far, marked interrupted, exit 130, every child gone and its temporary directory too."""
 
     from netsim import keys
+    from netsim.messages import peek_header
     from netsim.zenoh_transport import client_config, open_session
 
     text = (DATA / "mission_n5_l4.toml").read_text().replace("stages = 10", "stages = 2000")
@@ -341,28 +346,41 @@ def test_ctrl_c_mid_mission_exits_130_and_leaves_nothing(tag: str, tmp_path: Pat
     proc = subprocess.Popen([str(COOPSEARCH), "mission", str(path), "--algorithm", "best-paths",
                              "--period", "0.05", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             stdin=subprocess.DEVNULL, text=True, env=_env(tag), start_new_session=True)
+    pairs = f"{tempfile.gettempdir()}/coopsearch-pairs-{proc.pid}-*"
     session = None
     try:
         relay = wait_until(lambda: {c for c in _mission_processes(tag).values() if "netsim.relay" in c},
                            60, "the netsim process").pop()
         endpoint, mission = _arg(relay, "--listen"), _arg(relay, "--mission")
-        started = threading.Event()
+        flown = threading.Event()  # stage 1 started: stage 0 is in the records
+
+        def on_stage(sample: Any) -> None:
+            if peek_header(sample.payload.to_bytes()).stage >= 1:
+                flown.set()
+
         session = open_session(client_config(endpoint), retry_s=30)
-        sub = session.declare_subscriber(keys.control_stage(mission), lambda sample: started.set())
-        assert started.wait(90), "no stage started"
+        sub = session.declare_subscriber(keys.control_stage(mission), on_stage)
+        assert flown.wait(90), "no stage flown"
         assert len([c for c in _mission_processes(tag).values() if "agent.main" in c]) == 5
+        assert glob.glob(pairs), "the mission's pair directory"
         sub.undeclare()
         session.close()
         session = None
         if target == "process":
             os.kill(proc.pid, signal.SIGINT)
-        else:
+        elif target == "group":
             os.killpg(proc.pid, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err
-        assert "coopsearch: interrupted" in err
-        assert out == ""
+        assert "coopsearch: interrupted" in err and "Traceback" not in err
+        report = json.loads(out)
+        assert report["interrupted"] is True and 1 <= report["stages"] < 2000
+        assert len(report["trajectory"]) == report["stages"] + 1
+        assert len(report["centralised"]["trajectory"]) == report["stages"] + 1
         assert _tagged(tag) == {}
+        assert glob.glob(pairs) == []
     finally:
         if session is not None:
             session.close()
