@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from netsim.endpoints import no_key_warning
 from netsim.errors import NetsimError
 from netsim.messages import load_key
 from netsim.stdin_watch import watch_stdin
@@ -36,13 +37,15 @@ from .recording import agent_recorder
 from .runner import AgentRunner
 from .worlds import own_world
 
-__all__ = ["COORDINATOR_GRACE_S", "CUT_OFF_GRACE_FACTOR", "configure_parser", "run", "main"]
+__all__ = ["COORDINATOR_GRACE_S", "CUT_OFF_GRACE_FACTOR", "CONNECT_TIMEOUT_S", "configure_parser", "run", "main"]
 
 #: How long an agent waits for a coordinator that went out of reach (a cut network comes back;
 #: a dead coordinator does not), seconds.
 COORDINATOR_GRACE_S = 10.0
 #: How many times that an agent cut off from the router (the netsim out of sight too) waits.
 CUT_OFF_GRACE_FACTOR = 10
+#: How long an agent keeps trying to reach its router on start, seconds.
+CONNECT_TIMEOUT_S = 10.0
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -130,11 +133,21 @@ def run(args: argparse.Namespace) -> int:
                 runner.shutdown_reason = "coordinator lost"
         return runner.done
 
+    me = f"coopsearch agent {args.index}"
+    if key is None and (warning := no_key_warning(args.connect)) is not None:
+        print(f"{me}: warning: {warning}", file=sys.stderr, flush=True)
+
+    def on_retry(attempts: int, elapsed_s: float) -> None:
+        if attempts == 1:
+            print(f"{me}: the router at {args.connect} does not answer yet; retrying for up to "
+                  f"{CONNECT_TIMEOUT_S:.0f} s", file=sys.stderr, flush=True)
+
     use_mission_runtime()  # this process holds one session: ours
     try:
         transport = ZenohTransport(
             args.mission, Node.agent(args.index), args.connect, runner.handle,
             peer_handler=on_peer, config_file=args.zenoh_config, inline=True,
+            connect_timeout=CONNECT_TIMEOUT_S, on_retry=on_retry,
         )
     except NetsimError as exc:
         print(f"coopsearch agent {args.index}: error: {exc}", file=sys.stderr)

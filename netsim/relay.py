@@ -23,7 +23,8 @@ worker thread only releases the copies a delay fault holds back, from a heap). I
 Stdout carries exactly one line, ``READY <endpoint>``, once the router accepts connections;
 diagnostics go to stderr. SIGTERM/SIGINT (or EOF on stdin with ``--watch-stdin``, so that the
 relay dies with the process that spawned it) close the session and exit 0. Exit status 2: bad
-arguments, fault file or key; 1: the router could not start (e.g. port in use).
+arguments, fault file or key; 1: the router could not start (e.g. port in use). Without a key
+on an endpoint other than loopback it warns on stderr.
 
 The mission key (HMAC) comes from ``--key-file`` or ``$COOPSEARCH_KEY_FILE`` /
 ``$COOPSEARCH_KEY``, never from the command line; with a key, unauthenticated traffic is
@@ -49,6 +50,7 @@ import zenoh
 
 from . import keys
 from .core import NetsimCore
+from .endpoints import no_key_warning
 from .errors import NetsimError
 from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
@@ -286,10 +288,13 @@ def run(args: argparse.Namespace) -> int:
         faults = (FaultSchedule.from_toml_file(args.faults, n)
                   if args.faults else None)
         link = LinkModel(n, comm_range, metric, faults, args.seed)
-        core = NetsimCore(args.mission, link, load_key(args.key_file))
+        key = load_key(args.key_file)
+        core = NetsimCore(args.mission, link, key)
     except (NetsimError, ScenarioError) as exc:
         print(f"netsim: error: {exc}", file=sys.stderr)
         return 2
+    if key is None and (warning := no_key_warning(args.listen)) is not None:
+        print(f"netsim: warning: {warning}", file=sys.stderr, flush=True)
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:

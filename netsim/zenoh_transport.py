@@ -28,6 +28,7 @@ import json
 import math
 import os
 import queue
+import re
 import socket
 import threading
 import time
@@ -145,22 +146,39 @@ def use_mission_runtime() -> None:
     os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
 
 
-def open_session(conf: zenoh.Config, retry_s: float = 0.0) -> zenoh.Session:
+def open_session(conf: zenoh.Config, retry_s: float = 0.0, *, endpoint: str = "",
+                 on_retry: Callable[[int, float], None] | None = None) -> zenoh.Session:
     """Open a session, retrying for up to ``retry_s`` seconds while the router is not up.
+
+    ``endpoint`` names the router in the error; ``on_retry(attempts, elapsed_s)`` is called
+    after each failed attempt that will be retried (a caller says it is still trying).
 
     Raises
     ------
     TransportError
-        If it cannot be opened in time.
+        If it cannot be opened in time: where, how many attempts over how long, and Zenoh's
+        reason.
     """
-    deadline = time.monotonic() + retry_s
+    t0 = time.monotonic()
+    attempts = 0
     while True:
+        attempts += 1
         try:
             return zenoh.open(conf)
         except zenoh.ZError as exc:
-            if time.monotonic() >= deadline:
-                raise TransportError(f"cannot open zenoh session: {exc}") from exc
+            elapsed = time.monotonic() - t0
+            if elapsed >= retry_s:
+                where = f" to {endpoint}" if endpoint else ""
+                tried = f" ({attempts} attempts in {elapsed:.1f} s)" if attempts > 1 else ""
+                raise TransportError(f"cannot open zenoh session{where}{tried}: {_reason(exc)}") from exc
+            if on_retry is not None:
+                on_retry(attempts, elapsed)
             time.sleep(0.05)
+
+
+def _reason(exc: BaseException) -> str:
+    """Zenoh's message without the source location it appends (`` at /path/file.rs:447.``)."""
+    return re.sub(r"\s+at\s+\S+\.rs:\d+\.?\s*$", "", str(exc)).strip()
 
 
 class ZenohTimer:
@@ -195,6 +213,9 @@ class ZenohTransport:
         netsim, role ``"netsim"``); existing tokens are reported on start.
     connect_timeout : float
         Seconds to keep retrying while the router is not up.
+    on_retry : callable, optional
+        ``on_retry(attempts, elapsed_s)`` after each failed attempt to reach the router that
+        will be retried (see :func:`open_session`).
     config_file, extra_config
         Passed to :func:`client_config` (authentication, TLS).
     inline : bool
@@ -207,7 +228,8 @@ class ZenohTransport:
     def __init__(self, mission: str, node: Node, connect: str | Iterable[str], handler: Handler,
                  *, peer_handler: PeerHandler | None = None, connect_timeout: float = 10.0,
                  config_file: str | None = None,
-                 extra_config: Mapping[str, Any] | None = None, inline: bool = False) -> None:
+                 extra_config: Mapping[str, Any] | None = None, inline: bool = False,
+                 on_retry: Callable[[int, float], None] | None = None) -> None:
         self.mission = keys.validate_mission(mission)
         self.node = node
         self._handler = handler
@@ -230,8 +252,8 @@ class ZenohTransport:
         self._looks_at = math.inf
         self._until: Callable[[], bool] | None = None
         self._failure: BaseException | None = None
-        self._session = open_session(client_config(connect, config_file=config_file,
-                                                   extra=extra_config), connect_timeout)
+        self._session = open_session(client_config(connect, config_file=config_file, extra=extra_config),
+                                     connect_timeout, endpoint=", ".join(_as_list(connect)), on_retry=on_retry)
         try:
             self._declare()
         except Exception as exc:
