@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from coordinator.cli.app import Command, add_figure_argument, add_json_argument, positive_int
@@ -20,6 +21,7 @@ from scenario.outputs import check_writable
 
 if TYPE_CHECKING:
     from coordinator.mission import Team
+    from coordinator.mission.readiness import Waiting
 
 __all__ = ["COMMANDS", "Runtime", "mission_team"]
 
@@ -43,6 +45,9 @@ def _configure_mission(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-spawn", action="store_true", help="do not start the netsim and agents; connect to running ones")
     p.add_argument("--mission", metavar="NAME", help="mission name (default: random when spawning, 'coopsearch' otherwise)")
     p.add_argument("--key-file", metavar="PATH", help="with --no-spawn: the mission HMAC key file (mode 0600)")
+    p.add_argument("--wait", type=float, default=60.0, metavar="SECONDS",
+                   help="how long the netsim and the agents may take to come up (with --no-spawn: to be reached and "
+                        "to say Hello; default: %(default)s)")
     p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 client config (user/password, TLS)")
     p.add_argument("--report", metavar="FILE.json", help="also write the JSON report (as --json prints it) to FILE")
     add_record_arguments(p, agents=True)
@@ -55,8 +60,12 @@ def _positive(name: str, value: float | None) -> None:
         raise ScenarioError(f"must be a positive number of seconds, got {value}", source="command line", key=name)
 
 
-def mission_team(args: argparse.Namespace) -> Team:
-    """The team ``mission``'s flags ask for: in memory, spawned processes, containers, or parts started by hand."""
+def mission_team(args: argparse.Namespace, *, on_waiting: Callable[[Waiting], None] | None = None,
+                 on_warning: Callable[[str], None] | None = None) -> Team:
+    """The team ``mission``'s flags ask for: in memory, spawned processes, containers, or parts started by hand.
+
+    ``on_waiting`` and ``on_warning`` go to parts started by hand (see
+    :class:`~coordinator.mission.HandStartedTeam`)."""
     from coordinator.mission import DockerTeam, HandStartedTeam, MemoryTeam, SpawnedTeam
 
     runtime = Runtime.MEMORY if args.in_memory else Runtime(args.runtime)
@@ -73,26 +82,30 @@ def mission_team(args: argparse.Namespace) -> Team:
         if args.connect is not None:
             raise ScenarioError("--connect: the container runtime publishes the netsim's router itself",
                                 source="command line", key="--connect")
-        return DockerTeam(image=args.image or DEFAULT_IMAGE, zenoh_config=args.zenoh_config)
+        return DockerTeam(image=args.image or DEFAULT_IMAGE, zenoh_config=args.zenoh_config, ready_timeout_s=args.wait)
     if args.no_spawn:
         if args.connect is None:
             raise ScenarioError("--no-spawn needs --connect ENDPOINT", source="command line", key="--connect")
         return HandStartedTeam(args.connect, mission=args.mission, key_file=args.key_file,
-                               zenoh_config=args.zenoh_config)
-    return SpawnedTeam(endpoint=args.connect, zenoh_config=args.zenoh_config)
+                               zenoh_config=args.zenoh_config, connect_timeout_s=args.wait,
+                               on_waiting=on_waiting, on_warning=on_warning)
+    return SpawnedTeam(endpoint=args.connect, zenoh_config=args.zenoh_config, ready_timeout_s=args.wait)
 
 
 def _run_mission(args: argparse.Namespace) -> int:
     from coordinator.cli import output
     from coordinator.cli.interrupts import sigterm_interrupts
     from coordinator.cli.output import format_mission, format_plane_mission
-    from coordinator.cli.progress import Progress
-    from coordinator.mission import MissionInterrupted, PlaneMissionReport, run_mission
+    from coordinator.cli.progress import Progress, StatusLine
+    from coordinator.mission import MissionInterrupted, PlaneMissionReport, StageRecord, run_mission
 
     _positive("--period", args.period)
     _positive("--deadline", args.deadline)
+    _positive("--wait", args.wait)
     scenario = load_scenario(args.scenario, stages=args.stages)
-    team = mission_team(args)
+    waiting = StatusLine(enabled=False if args.json else None)
+    team = mission_team(args, on_waiting=lambda w: waiting.show(w.line()),
+                        on_warning=lambda text: print(f"coopsearch: warning: {text}", file=sys.stderr, flush=True))
     for flag, path in (("--report", args.report), ("--figure", args.figure)):
         if path:
             check_writable(path, flag)
@@ -107,17 +120,24 @@ def _run_mission(args: argparse.Namespace) -> int:
         recorder = MissionRecordingProcess(target, args.algorithm)
     stages = scenario.mission.stages if scenario.mission is not None else 1
     bar = None if args.json else Progress(stages, label=f"mission {args.algorithm}")
+
+    def on_stage(rec: StageRecord) -> None:
+        waiting.close()  # the team is up
+        if bar is not None:
+            bar.advance()
+
     interrupted: MissionInterrupted | None = None
     try:
         with sigterm_interrupts():
             result = run_mission(
                 scenario, args.algorithm, team=team, stages=args.stages, mission=args.mission,
                 period_s=args.period, budget_s=args.deadline, faults=args.faults, seed=args.seed,
-                on_stage=(lambda rec: bar.advance()) if bar is not None else None, recorder=recorder,
+                on_stage=on_stage, recorder=recorder, ready_timeout_s=args.wait,
             )
     except MissionInterrupted as exc:  # after a stage or more: report those, then end as interrupted
         result, interrupted = exc.report, exc
     finally:
+        waiting.close()
         if bar is not None:
             bar.close()
     if args.report:

@@ -1,4 +1,4 @@
-"""A small progress bar on stderr, shown only on an interactive terminal.
+"""A small progress bar, and a live status line, on stderr, shown only on an interactive terminal.
 
 Never drawn when output is machine-readable (``--json``) or stderr is not a TTY (pipes,
 CI logs, tests), so it can never corrupt parsed output.
@@ -11,7 +11,7 @@ import time
 from types import TracebackType
 from typing import TextIO
 
-__all__ = ["Progress"]
+__all__ = ["Progress", "StatusLine"]
 
 
 class Progress:
@@ -91,3 +91,52 @@ class Progress:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+
+
+class StatusLine:
+    """One line of text redrawn in place on ``stream``: what a command is waiting for.
+
+    Parameters
+    ----------
+    stream : TextIO, optional
+        Default ``sys.stderr``.
+    enabled : bool, optional
+        Force on or off; by default on exactly when ``stream`` is a TTY.
+    min_interval_s : float
+        Redraws of changed text are throttled to at most one per interval.
+
+    Examples
+    --------
+    >>> line = StatusLine(enabled=False)
+    >>> line.show("waiting for agents 1, 4 to come up")
+    >>> line.close()
+    """
+
+    def __init__(self, *, stream: TextIO | None = None, enabled: bool | None = None,
+                 min_interval_s: float = 0.2) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        if enabled is None:
+            isatty = getattr(self.stream, "isatty", None)
+            enabled = bool(isatty and isatty())
+        self.enabled = enabled
+        self._min_interval = min_interval_s
+        self._last_draw = float("-inf")
+        self._text = ""
+
+    def show(self, text: str) -> None:
+        """Show ``text`` in place of the line before (throttled)."""
+        if not self.enabled or text == self._text:
+            return
+        now = time.monotonic()
+        if now - self._last_draw < self._min_interval:
+            return
+        self._last_draw, self._text = now, text
+        self.stream.write("\r\x1b[2K" + text)
+        self.stream.flush()
+
+    def close(self) -> None:
+        """Erase the line so the next output starts on a clean line."""
+        if self.enabled and self._text:
+            self.stream.write("\r\x1b[2K")
+            self.stream.flush()
+            self._text = ""

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 from coordinator.errors import CoordinatorError
+from netsim.endpoints import no_key_warning
 from netsim.errors import NetsimError
 from netsim.messages import load_key
 from netsim.transport import Handler, Node, PeerHandler, Transport
@@ -26,14 +27,17 @@ from netsim.transport import Handler, Node, PeerHandler, Transport
 from . import registry
 from .launcher import Child, LaunchError, Processes
 from .pair_dirs import make_pair_dir
+from .readiness import Phase, Waiting, key_differs, not_ready_message
 from .stage_clock import StageClock
 from .team import TeamSetup
 
-__all__ = ["STATS_TIMEOUT_S", "ZenohTeam", "SpawnedTeam", "HandStartedTeam", "await_agents_gone"]
+__all__ = ["STATS_TIMEOUT_S", "NOT_READY_STATS_TIMEOUT_S", "ZenohTeam", "SpawnedTeam", "HandStartedTeam", "await_agents_gone"]
 
 #: How long the end of a mission waits for the netsim's statistics, seconds (the answer
 #: normally takes milliseconds; a netsim that is gone fails the mission after this).
 STATS_TIMEOUT_S = 10.0
+#: How long a start-up that timed out asks the netsim why (the MACs it refused), seconds.
+NOT_READY_STATS_TIMEOUT_S = 2.0
 
 
 def await_agents_gone(transport: Any, timeout_s: float = 3.0) -> None:
@@ -51,13 +55,18 @@ class ZenohTeam:
     ----------
     zenoh_config : str, optional
         Zenoh JSON5 config of the coordinator's client session (user/password, TLS).
+    on_waiting : callable, optional
+        Called with a :class:`~coordinator.mission.readiness.Waiting` every few tenths of a
+        second while the start-up waits for the router or for agents (a live line).
     """
 
     transport_name = "zenoh"
     can_disconnect = False
 
-    def __init__(self, *, zenoh_config: str | None = None) -> None:
+    def __init__(self, *, zenoh_config: str | None = None,
+                 on_waiting: Callable[[Waiting], None] | None = None) -> None:
         self.zenoh_config = zenoh_config
+        self.on_waiting = on_waiting
         self.mission = ""
         self.key: bytes | None = None
         self.endpoint = ""
@@ -74,13 +83,21 @@ class ZenohTeam:
     def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
         from netsim.zenoh_transport import ZenohTransport
 
+        def on_retry(attempts: int, elapsed_s: float) -> None:
+            self._waiting(Phase.ROUTER, [], self._connect_timeout_s)
+
         try:
             self._transport = ZenohTransport(self.mission, Node.coordinator(), self.endpoint, handler,
                                              peer_handler=peer_handler, connect_timeout=self._connect_timeout_s,
-                                             config_file=self.zenoh_config)
+                                             config_file=self.zenoh_config, on_retry=on_retry)
         except NetsimError as exc:
-            raise LaunchError(f"cannot reach the netsim at {self.endpoint}: {exc}") from exc
+            raise LaunchError(f"cannot reach the netsim: {exc}") from exc
         return self._transport
+
+    def _waiting(self, phase: Phase, missing: list[int], timeout_s: float) -> None:
+        if self.on_waiting is not None:
+            self.on_waiting(Waiting(phase, tuple(missing), self.n, time.monotonic() - self._t0, timeout_s,
+                                    self.endpoint))
 
     def grace_s(self, budget_s: float) -> float:
         return max(0.5, budget_s * 0.5)
@@ -89,19 +106,38 @@ class ZenohTeam:
         """What is known about agents that did not come up (their processes' last words)."""
         return ""
 
+    def _not_ready(self, phase: Phase, missing: list[int], timeout_s: float) -> str:
+        """The one line of a start-up that timed out: who is missing, and why where known."""
+        why = self._why_silent()
+        message = not_ready_message(phase, missing, timeout_s) + (f": {why}" if why else "")
+        return key_differs(message, missing, self.stats_now(NOT_READY_STATS_TIMEOUT_S))
+
     def await_ready(self, clock: StageClock, timeout_s: float) -> float:
         tr = self._transport
-        try:
-            tr.wait_for_peers([("agent", i) for i in range(self.n)], timeout=timeout_s)
-        except NetsimError as exc:
-            why = self._why_silent()
-            raise LaunchError(f"agents did not come up within {timeout_s:.0f} s{': ' + why if why else ''}") from exc
+        everyone = set(range(self.n))
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                up = {i for role, i in tr.peers("agent", timeout=min(1.0, max(0.1, deadline - time.monotonic())))
+                      if role == "agent"}
+            except NetsimError as exc:
+                raise LaunchError(f"cannot ask the router which agents are up: {exc}") from exc
+            missing = sorted(everyone - up)
+            if not missing:
+                break
+            if time.monotonic() >= deadline:
+                raise LaunchError(self._not_ready(Phase.UP, missing, timeout_s))
+            self._waiting(Phase.UP, missing, timeout_s)
+            time.sleep(0.05)
         # Every agent says Hello on seeing our token (its first, on start, may have gone
         # before we subscribed). Start only once all have: a Hello that arrives after
         # stage 0 began would read as a restarted process and be rejoined.
-        if not tr.run(until=lambda: len(clock.hellos) == self.n, timeout=timeout_s):
-            silent = sorted(set(range(self.n)) - set(clock.hellos))
-            raise LaunchError(f"agents {silent} did not say Hello within {timeout_s:.0f} s")
+        while len(clock.hellos) < self.n:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LaunchError(self._not_ready(Phase.HELLO, sorted(everyone - set(clock.hellos)), timeout_s))
+            self._waiting(Phase.HELLO, sorted(everyone - set(clock.hellos)), timeout_s)
+            tr.run(until=lambda: len(clock.hellos) == self.n, timeout=min(0.25, left))
         tr.poll(0.05)  # their start positions (telemetry) reach the netsim on the same path
         self._hellos = clock.hellos
         registry.register(self.mission, self.endpoint, self.key)  # for `coopsearch fault MISSION ...`
@@ -174,14 +210,24 @@ class HandStartedTeam(ZenohTeam):
     key_file : str, optional
         The mission HMAC key file (else ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY``).
     zenoh_config : str, optional
+    connect_timeout_s : float
+        How long to keep trying the netsim's router.
+    on_waiting : callable, optional
+        See :class:`ZenohTeam`.
+    on_warning : callable, optional
+        Called with a warning: no mission key for an endpoint other than loopback.
     """
 
     def __init__(self, endpoint: str, *, mission: str | None = None, key_file: str | None = None,
-                 zenoh_config: str | None = None) -> None:
-        super().__init__(zenoh_config=zenoh_config)
+                 zenoh_config: str | None = None, connect_timeout_s: float = 60.0,
+                 on_waiting: Callable[[Waiting], None] | None = None,
+                 on_warning: Callable[[str], None] | None = None) -> None:
+        super().__init__(zenoh_config=zenoh_config, on_waiting=on_waiting)
         self.endpoint = endpoint
         self._mission = mission
         self._key_file = key_file
+        self._connect_timeout_s = connect_timeout_s
+        self.on_warning = on_warning
 
     def start(self, setup: TeamSetup) -> None:
         super().start(setup)
@@ -190,6 +236,8 @@ class HandStartedTeam(ZenohTeam):
             self.key = load_key(self._key_file)
         except NetsimError as exc:
             raise CoordinatorError(f"mission key: {exc}") from exc
+        if self.key is None and self.on_warning is not None and (warning := no_key_warning(self.endpoint)):
+            self.on_warning(warning)
         self._t0 = time.monotonic()
 
 

@@ -7,13 +7,16 @@ import os
 import select
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import pytest
+from _cli import one_line_error
+from _wait import wait_until
 
+from coordinator.cli import main
 from coordinator.mission import HandStartedTeam, SpawnedTeam, run_mission
 from netsim.zenoh_transport import free_tcp_port
 from scenario import load_scenario
@@ -122,3 +125,41 @@ def test_a_plane_team_starts_by_hand_and_reports_as_when_spawned(key_file: Path)
     with _netsim(scenario, key_file) as endpoint:
         report = _fly_by_hand(scenario, endpoint, key_file, "optimal", 1)
     _assert_same_mission(report, fresh)
+
+
+def _agents_up(endpoint: str) -> Callable[[], set[int]]:
+    from netsim import keys
+    from netsim.zenoh_transport import client_config, open_session
+
+    session = open_session(client_config(endpoint), retry_s=10)
+
+    def up() -> set[int]:
+        found = set()
+        for reply in session.liveliness().get(keys.alive_all(MISSION, "agent"), timeout=1.0):
+            if reply.ok is not None:
+                found.add(keys.parse_alive(str(reply.ok.key_expr))[1])
+        return found
+
+    up.close = session.close  # type: ignore[attr-defined]
+    return up
+
+
+def test_a_mission_waiting_for_agents_started_by_hand_names_the_missing_one(
+        key_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Three of the four agents up: ``mission --no-spawn --wait 2`` gives up after 2 s naming
+    the fourth (exit status 1, one line)."""
+    scenario = EXAMPLES / "scenario.toml"
+    with _netsim(scenario, key_file) as endpoint:
+        agents = [_coopsearch("agent", "--id", str(i), "--connect", endpoint, "--mission", MISSION, "--key-file",
+                              str(key_file), str(scenario)) for i in range(3)]
+        up = _agents_up(endpoint)
+        try:
+            wait_until(lambda: up() == {0, 1, 2}, 60, "agents 0-2 up")
+            code = main(["mission", str(scenario), "--no-spawn", "--connect", endpoint, "--mission", MISSION,
+                         "--key-file", str(key_file), "--wait", "2", "--json"])
+        finally:
+            up.close()  # type: ignore[attr-defined]
+            _stop(agents)
+    out, err = capsys.readouterr()
+    assert code == 1 and out == ""
+    assert one_line_error(err) == "coopsearch: error: agent 3 did not come up within 2 s (no liveliness token)"
