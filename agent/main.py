@@ -7,6 +7,9 @@ until the coordinator says Shutdown, the coordinator's liveliness token stays aw
 only costs the agent its state, which the coordinator's Rejoin restores), or — with
 ``--watch-stdin`` — its parent closes our stdin.
 
+Exit status: 0 after the coordinator's Shutdown (or its stdin closed); 1 if it cannot reach the
+router or gave up on a coordinator out of sight; 2 for bad input; 130 on Ctrl-C.
+
 The algorithm of each stage is the one the coordinator's StageStart names, so agents
 started by hand need no algorithm flag. The mission key (HMAC) comes from
 ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY`` or ``--key-file``, never the command line.
@@ -46,6 +49,8 @@ COORDINATOR_GRACE_S = 10.0
 CUT_OFF_GRACE_FACTOR = 10
 #: How long an agent keeps trying to reach its router on start, seconds.
 CONNECT_TIMEOUT_S = 10.0
+#: The shutdown reason of an agent that gave up on its coordinator.
+COORDINATOR_LOST = "coordinator lost"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -130,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             grace = args.coordinator_grace * (1 if "netsim" not in gone else CUT_OFF_GRACE_FACTOR)
             if time.monotonic() - gone["coordinator"] > grace:
                 runner.done = True  # nobody will end this mission
-                runner.shutdown_reason = "coordinator lost"
+                runner.shutdown_reason = COORDINATOR_LOST
         return runner.done
 
     me = f"coopsearch agent {args.index}"
@@ -166,6 +171,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if recorder is not None:
             recorder.close()
+    if runner.shutdown_reason == COORDINATOR_LOST:  # nobody ended the mission: a failure, not an end
+        print(f"{me}: error: the coordinator stayed out of sight longer than its grace: gave up", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -7,10 +7,15 @@ the three to one line on stderr and the exit status each class carries:
 ===============================  ======  ==========================================
 class                            status  meaning
 ===============================  ======  ==========================================
-:class:`CoordinatorError`        1       a mission that cannot start or finish
+:class:`CoordinatorError`        1       a runtime failure: a mission that cannot start
+                                         or finish, an engine or scheduler out of reach
 :class:`scenario.ScenarioError`  2       bad input (file, key, value, command line)
 :class:`planners.InfeasibleError` 3      well-formed input, but no feasible plan
 ===============================  ======  ==========================================
+
+A subclass of :class:`CoordinatorError` for bad input its own code finds says 2 (a deployment's
+output directory, an image of another version, a recording the viewer cannot show). The whole
+table, with 0 and 130 (interrupted), is in ``docs/formats.md`` (*Errors and exit statuses*).
 """
 
 from __future__ import annotations

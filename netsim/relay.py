@@ -21,10 +21,10 @@ worker thread only releases the copies a delay fault holds back, from a heap). I
 ``netsim/stats`` with the JSON statistics and holds the liveliness token ``alive/netsim/0``.
 
 Stdout carries exactly one line, ``READY <endpoint>``, once the router accepts connections;
-diagnostics go to stderr. SIGTERM/SIGINT (or EOF on stdin with ``--watch-stdin``, so that the
-relay dies with the process that spawned it) close the session and exit 0. Exit status 2: bad
-arguments, fault file or key; 1: the router could not start (e.g. port in use). Without a key
-on an endpoint other than loopback it warns on stderr.
+diagnostics go to stderr. SIGTERM (or EOF on stdin with ``--watch-stdin``, so that the relay
+dies with the process that spawned it) closes the session and exits 0; SIGINT (Ctrl-C) the same,
+with exit status 130. Exit status 2: bad arguments, fault file or key; 1: the router could not
+start (e.g. port in use). Without a key on an endpoint other than loopback it warns on stderr.
 
 The mission key (HMAC) comes from ``--key-file`` or ``$COOPSEARCH_KEY_FILE`` /
 ``$COOPSEARCH_KEY``, never from the command line; with a key, unauthenticated traffic is
@@ -275,7 +275,8 @@ def _team(args: argparse.Namespace) -> tuple[int, float, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the netsim until SIGTERM/SIGINT (or EOF on stdin); returns the exit status."""
+    """Run the netsim until SIGTERM/SIGINT (or EOF on stdin); returns the exit status: 0 when
+    stopped (SIGTERM, EOF), 130 on Ctrl-C (SIGINT), 2 for bad input, 1 if it cannot listen."""
     from scenario import ScenarioError
 
     try:
@@ -296,8 +297,11 @@ def run(args: argparse.Namespace) -> int:
     if key is None and (warning := no_key_warning(args.listen)) is not None:
         print(f"netsim: warning: {warning}", file=sys.stderr, flush=True)
     stop = threading.Event()
+    interrupted: list[int] = []
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if signum == signal.SIGINT:
+            interrupted.append(signum)
         stop.set()
 
     signal.signal(signal.SIGTERM, on_signal)
@@ -324,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
                     json.dump(final, fh)
             except OSError as exc:
                 print(f"netsim: cannot write {args.stats_out}: {exc}", file=sys.stderr)
-    return 0
+    return 130 if interrupted else 0  # Ctrl-C, as for every coopsearch command; else stopped as asked
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -36,9 +36,7 @@ Row = dict[str, Any]
 
 
 class SweepError(CoordinatorError):
-    """A sweep that cannot start (an unreachable scheduler, an output directory in use)."""
-
-    exit_status = 2
+    """A sweep that cannot start: its Dask scheduler does not answer (exit status 1)."""
 
 
 class Engine(Protocol):
@@ -134,7 +132,7 @@ def run_sweep(specs: Sequence[RunSpec], out: Path, engine: Engine, *, resume: bo
 
     Raises
     ------
-    SweepError
+    ScenarioError
         ``out`` holds another sweep's journal and ``resume`` is not set, or is not a directory.
     """
     if out.exists() and not out.is_dir():
@@ -142,7 +140,8 @@ def run_sweep(specs: Sequence[RunSpec], out: Path, engine: Engine, *, resume: bo
     out.mkdir(parents=True, exist_ok=True)
     finished = read_journal(out)
     if finished and not resume:
-        raise SweepError(f"{out / JOURNAL} holds a sweep's rows: --resume to go on with it, or another --out")
+        raise ScenarioError(f"{out / JOURNAL} holds a sweep's rows: --resume to go on with it, or another --out",
+                            source="command line", key="--out")
     wanted = {s.key for s in specs}
     todo = [s for s in specs if s.key not in finished]
     rows = {k: r for k, r in finished.items() if k in wanted}

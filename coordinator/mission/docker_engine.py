@@ -24,6 +24,7 @@ __all__ = [
     "MISSION_LABEL",
     "OWNER_LABEL",
     "EngineError",
+    "ImageError",
     "ImageInfo",
     "engine_client",
     "project_version",
@@ -44,7 +45,11 @@ WIRE_LABEL = "org.coopsearch.wire"
 
 
 class EngineError(CoordinatorError):
-    """No Docker engine answers, or it refused what a mission asked of it (exit status 2)."""
+    """No Docker engine answers, or it refused what a mission asked of it (exit status 1)."""
+
+
+class ImageError(EngineError):
+    """The image ``--image`` names is missing or of another coopsearch (bad input: exit status 2)."""
 
     exit_status = 2
 
@@ -101,15 +106,17 @@ def check_image(client: Any, ref: str) -> ImageInfo:
 
     Raises
     ------
-    EngineError
+    ImageError
         The image is missing (how to build it), or it is of another version (both named).
+    EngineError
+        The engine failed to answer about it.
     """
     from docker.errors import APIError, ImageNotFound
 
     try:
         image = client.images.get(ref)
     except ImageNotFound as exc:
-        raise EngineError(f"image {ref} not found: build it with `make image` "
+        raise ImageError(f"image {ref} not found: build it with `make image` "
                           "(or `make base-image image BASE_IMAGE=coopsearch-base:bookworm` without a registry)") from exc
     except APIError as exc:
         raise EngineError(f"image {ref}: {exc.explanation or exc}") from exc
@@ -117,7 +124,7 @@ def check_image(client: Any, ref: str) -> ImageInfo:
     info = ImageInfo(ref, image.id, labels.get(VERSION_LABEL, "unknown"), labels.get(WIRE_LABEL, "unknown"))
     ours = project_version()
     if info.version != ours or info.wire != str(WIRE_VERSION):
-        raise EngineError(f"image {ref} is coopsearch {info.version} (wire {info.wire}), this coordinator is "
+        raise ImageError(f"image {ref} is coopsearch {info.version} (wire {info.wire}), this coordinator is "
                           f"coopsearch {ours} (wire {WIRE_VERSION}): rebuild it with `make image`")
     return info
 

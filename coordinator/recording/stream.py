@@ -21,9 +21,8 @@ __all__ = ["RecordingError", "open_stream", "close_stream"]
 
 
 class RecordingError(CoordinatorError):
-    """The recording could not be written or merged."""
-
-    exit_status = 2
+    """The recording could not be written or merged (exit status 1; a bad ``--record`` path is
+    refused before, as bad input)."""
 
 
 def open_stream(target: RecordTarget, blueprint: rrb.Blueprint) -> rr.RecordingStream:

@@ -23,7 +23,7 @@ def test_no_engine_answering_is_one_line_naming_the_socket(monkeypatch: pytest.M
                                                            capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     socket = f"unix://{tmp_path}/no-docker.sock"
     monkeypatch.setenv("DOCKER_HOST", socket)
-    assert main(["mission", SCENARIO, "--runtime", "docker"]) == 2
+    assert main(["mission", SCENARIO, "--runtime", "docker"]) == 1  # a runtime failure, not bad input
     assert f"no Docker engine answers at {socket}" in _one_line_error(capsys)
 
 

@@ -175,7 +175,7 @@ def test_an_unreachable_scheduler_is_one_line(smallest: Path, tmp_path: Path,
         port = s.getsockname()[1]
     code, _, err = run(capsys, "sweep", smallest, "--out", tmp_path / "out", "--scheduler", f"tcp://127.0.0.1:{port}",
                        "--scheduler-timeout", "1")
-    assert code == 2
+    assert code == 1  # a runtime failure, not bad input
     assert f"tcp://127.0.0.1:{port}" in one_line_error(err)
 
 
