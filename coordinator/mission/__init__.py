@@ -15,6 +15,8 @@
     What a mission reports, and the stage-by-stage comparison with the centralised plans.
 :mod:`coordinator.mission.launcher`, :mod:`coordinator.mission.registry`, :mod:`coordinator.mission.crashes`
     Child processes, running missions on this machine, when crash faults kill and restart.
+:mod:`coordinator.mission.readiness`, :mod:`coordinator.mission.pair_dirs`
+    What a start-up waits for and what never came; the temporary directories of spawned missions.
 """
 
 from .docker_team import DockerTeam
