@@ -7,6 +7,9 @@ until the coordinator says Shutdown, the coordinator's liveliness token stays aw
 only costs the agent its state, which the coordinator's Rejoin restores), or — with
 ``--watch-stdin`` — its parent closes our stdin.
 
+Exit status: 0 after the coordinator's Shutdown (or its stdin closed); 1 if it cannot reach the
+router or gave up on a coordinator out of sight; 2 for bad input; 130 on Ctrl-C.
+
 The algorithm of each stage is the one the coordinator's StageStart names, so agents
 started by hand need no algorithm flag. The mission key (HMAC) comes from
 ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY`` or ``--key-file``, never the command line.
@@ -23,6 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from netsim.endpoints import no_key_warning
 from netsim.errors import NetsimError
 from netsim.messages import Party, load_keyring
 from netsim.stdin_watch import watch_stdin
@@ -38,13 +42,17 @@ from .recording import agent_recorder
 from .runner import AgentRunner
 from .worlds import own_world
 
-__all__ = ["COORDINATOR_GRACE_S", "CUT_OFF_GRACE_FACTOR", "configure_parser", "run", "main"]
+__all__ = ["COORDINATOR_GRACE_S", "CUT_OFF_GRACE_FACTOR", "CONNECT_TIMEOUT_S", "configure_parser", "run", "main"]
 
 #: How long an agent waits for a coordinator that went out of reach (a cut network comes back;
 #: a dead coordinator does not), seconds.
 COORDINATOR_GRACE_S = 10.0
 #: How many times that an agent cut off from the router (the netsim out of sight too) waits.
 CUT_OFF_GRACE_FACTOR = 10
+#: How long an agent keeps trying to reach its router on start, seconds.
+CONNECT_TIMEOUT_S = 10.0
+#: The shutdown reason of an agent that gave up on its coordinator.
+COORDINATOR_LOST = "coordinator lost"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
@@ -128,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
                 gone.pop(role, None)
             else:
                 gone[role] = time.monotonic()
+        elif role == "agent":
+            runner.peer(role, ident, alive)  # a neighbour whose token went reads as a link down
 
     def finished() -> bool:
         if "coordinator" in gone:
@@ -136,14 +146,24 @@ def run(args: argparse.Namespace) -> int:
             grace = args.coordinator_grace * (1 if "netsim" not in gone else CUT_OFF_GRACE_FACTOR)
             if time.monotonic() - gone["coordinator"] > grace:
                 runner.done = True  # nobody will end this mission
-                runner.shutdown_reason = "coordinator lost"
+                runner.shutdown_reason = COORDINATOR_LOST
         return runner.done
+
+    me = f"coopsearch agent {args.index}"
+    if keys is None and (warning := no_key_warning(args.connect)) is not None:
+        print(f"{me}: warning: {warning}", file=sys.stderr, flush=True)
+
+    def on_retry(attempts: int, elapsed_s: float) -> None:
+        if attempts == 1:
+            print(f"{me}: the router at {args.connect} does not answer yet; retrying for up to "
+                  f"{CONNECT_TIMEOUT_S:.0f} s", file=sys.stderr, flush=True)
 
     use_mission_runtime()  # this process holds one session: ours
     try:
         transport = ZenohTransport(
             args.mission, Node.agent(args.index), args.connect, runner.handle,
             peer_handler=on_peer, config_file=args.zenoh_config, inline=True,
+            connect_timeout=CONNECT_TIMEOUT_S, on_retry=on_retry,
         )
     except NetsimError as exc:
         print(f"coopsearch agent {args.index}: error: {exc}", file=sys.stderr)
@@ -165,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if recorder is not None:
             recorder.close()
+    if runner.shutdown_reason == COORDINATOR_LOST:  # nobody ended the mission: a failure, not an end
+        print(f"{me}: error: the coordinator stayed out of sight longer than its grace: gave up", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -172,7 +195,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m agent.main``: the same as ``coopsearch agent``."""
     p = argparse.ArgumentParser(prog="coopsearch agent", description="one coopsearch UAV")
     configure_parser(p)
-    return run(p.parse_args(argv))
+    try:
+        return run(p.parse_args(argv))
+    except KeyboardInterrupt:  # Ctrl-C to a mission's process group reaches its agents too
+        return 130
 
 
 if __name__ == "__main__":

@@ -15,6 +15,8 @@
     What a mission reports, and the stage-by-stage comparison with the centralised plans.
 :mod:`coordinator.mission.launcher`, :mod:`coordinator.mission.registry`, :mod:`coordinator.mission.crashes`
     Child processes, running missions on this machine, when crash faults kill and restart.
+:mod:`coordinator.mission.readiness`, :mod:`coordinator.mission.pair_dirs`
+    What a start-up waits for and what never came; the temporary directories of spawned missions.
 """
 
 from .docker_team import DockerTeam
@@ -23,7 +25,7 @@ from .memory_team import MemoryTeam, run_lattice_memory_mission
 from .plane_report import PlaneMissionReport
 from .process_team import HandStartedTeam, SpawnedTeam, ZenohTeam
 from .report import MESSAGE_COUNTERS, MissionReport
-from .run import PROTOCOL_ALGORITHMS, mission_setup, run_mission
+from .run import PROTOCOL_ALGORITHMS, MissionInterrupted, mission_setup, run_mission
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
@@ -44,6 +46,7 @@ __all__ = [
     "PlaneMissionReport",
     "MESSAGE_COUNTERS",
     "PROTOCOL_ALGORITHMS",
+    "MissionInterrupted",
     "mission_setup",
     "run_mission",
 ]

@@ -17,11 +17,14 @@ import numpy as np
 from coordinator.errors import CoordinatorError
 from scenario import ScenarioError
 
-from .crashes import crash_plan, disconnect_plan, live_command
+from .crashes import NETSIM_PART, crash_plan, disconnect_plan, live_command
 from .stage_clock import StageClock, StageRecord
 from .team import Team, TeamSetup
 
-__all__ = ["Flight", "fly", "mission_timeout_s"]
+__all__ = ["INTERRUPTED_STATS_TIMEOUT_S", "Flight", "FlightInterrupted", "fly", "mission_timeout_s"]
+
+#: How long an interrupted flight asks the netsim for what it counted so far, seconds.
+INTERRUPTED_STATS_TIMEOUT_S = 1.0
 
 
 @dataclass
@@ -61,6 +64,17 @@ class Flight:
     coordinator_rejected: dict[str, int]
 
 
+class FlightInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or a SIGTERM the command line turns into one) after at least one stage: the team
+    is closed, and :attr:`flight` holds the stages flown so far.
+
+    A :class:`KeyboardInterrupt`, so that whoever does not look for it sees the interrupt."""
+
+    def __init__(self, flight: Flight) -> None:
+        super().__init__()
+        self.flight = flight
+
+
 def mission_timeout_s(stages: int, budget_s: float, period_s: float | None) -> float:
     """How long a whole mission may take before it is declared stuck."""
     return stages * (budget_s * 1.5 + 1.0 + (period_s or 0.0)) + 10.0
@@ -83,8 +97,12 @@ def fly(
     CoordinatorError
         A part that fails to start, agents that never say Hello, or a mission that does
         not finish within :func:`mission_timeout_s`.
+    FlightInterrupted
+        Interrupted after at least one stage: the flight so far (before that, the
+        :class:`KeyboardInterrupt` itself).
     """
     crashes, disconnects = crash_plan(setup.faults), disconnect_plan(setup.faults)
+    interrupted: KeyboardInterrupt | None = None
     if disconnects and not team.can_disconnect:
         raise ScenarioError("disconnect faults are real network faults: they need the container runtime (--runtime docker)",
                             source=setup.faults_path or "faults", key="kind")
@@ -99,7 +117,12 @@ def fly(
             kill, restart = crashes.actions(k, t)
             cut, restore = disconnects.actions(k, t)
             events = [e for e in (team.crash(i) for i in kill) if e is not None]
-            events += [e for e in (team.disconnect(p) for p in cut) if e is not None]
+            for p in cut:
+                event = team.disconnect(p)
+                if event is not None:
+                    # Off the network, not dead: its stages wait for it as for a late commit.
+                    clock.expect_back(range(setup.world.n_vehicles) if p == NETSIM_PART else [p])
+                    events.append(event)
             if kill:
                 team.after_crashes()
             for i in restart:
@@ -119,19 +142,31 @@ def fly(
             grace_s=team.grace_s(budget_s), period_s=period_s, keys=team.keys, on_stage=on_stage,
             algorithm=algorithm, before_stage=before_stage, on_fault=on_fault,
         )
-        clock.bind(team.connect(clock.handle))
+        clock.bind(team.connect(clock.handle, clock.peer))
         startup = team.await_ready(clock, ready_timeout_s)
         t0 = team.now()
-        clock.start()
-        limit = mission_timeout_s(setup.stages, budget_s, period_s)
-        if not team.run(lambda: clock.done, limit):
-            raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
-        netsim = team.finish()
+        try:
+            clock.start()
+            limit = mission_timeout_s(setup.stages, budget_s, period_s)
+            if not team.run(lambda: clock.done, limit):
+                raise CoordinatorError(f"mission did not finish within {limit:.0f} s")
+            netsim = team.finish()
+        except KeyboardInterrupt as exc:
+            if not clock.records:
+                raise
+            interrupted = exc
+            # What the netsim counted so far, if it still answers (the same Ctrl-C may stop it).
+            netsim = team.stats_now(INTERRUPTED_STATS_TIMEOUT_S)
         elapsed = team.now() - t0
         agents = team.agent_reports(clock)
         processes = team.processes()
     finally:
         team.close()
-    trajectory = setup.world.report_trajectory(np.stack(clock.trajectory))
-    return Flight(trajectory, clock.records, netsim, agents, processes, startup, elapsed, team.mission,
-                  team.transport_name, dict(clock.rejected))
+    # A stage that was ending when the interrupt came may have its row but not its record yet.
+    flown = len(clock.records)
+    trajectory = setup.world.report_trajectory(np.stack(clock.trajectory[:flown + 1]))
+    flight = Flight(trajectory, clock.records[:flown], netsim, agents, processes, startup, elapsed, team.mission,
+                    team.transport_name, dict(clock.rejected))
+    if interrupted is not None:
+        raise FlightInterrupted(flight) from interrupted
+    return flight

@@ -22,7 +22,7 @@ from agent.worlds import own_world
 from netsim.faults import FaultSchedule
 from netsim.memory import MemoryNetwork
 from netsim.messages import Keyring, Party
-from netsim.transport import Handler, Node, Transport
+from netsim.transport import Handler, Node, PeerHandler, Transport
 from planners import LatticeSpec
 from scenario.world import LatticeTeam
 
@@ -111,9 +111,10 @@ class MemoryTeam:
         runner.bind(self.attach_agent(index, runner))
         return runner
 
-    def connect(self, handler: Handler) -> Transport:
+    def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
         assert self.net is not None
-        return self.net.attach(Node.coordinator(), handler)
+        # A crashed agent's node leaves the network: the coordinator sees it gone one hop later.
+        return self.net.attach(Node.coordinator(), handler, peer_handler)
 
     def grace_s(self, budget_s: float) -> float:
         return budget_s * 0.5
@@ -158,6 +159,9 @@ class MemoryTeam:
     def finish(self) -> dict[str, Any]:
         assert self.net is not None
         return self.net.stats()
+
+    def stats_now(self, timeout_s: float) -> dict[str, Any]:
+        return self.finish()
 
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         out = []

@@ -18,10 +18,11 @@ clock, crash handling and the report are written once for every runtime:
 The life of a team, as :func:`~coordinator.mission.run.fly` calls it::
 
     team.start(setup)                  # bring up the netsim and the agents
-    transport = team.connect(handler)  # the coordinator's own transport, for the stage clock
+    transport = team.connect(handler, peer)  # the coordinator's own transport, for the stage clock
     team.await_ready(clock)            # every agent has said Hello
     clock.start(); team.run(until=lambda: clock.done, timeout_s=...)
     stats = team.finish()              # the netsim's statistics, once the last messages settled
+                                       # (interrupted: team.stats_now(timeout_s), as they stand)
     team.close()                       # always: nothing of the team outlives the mission
 """
 
@@ -34,7 +35,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from netsim.faults import FaultSchedule
 from netsim.messages import Keyring
-from netsim.transport import Handler, Transport
+from netsim.transport import Handler, PeerHandler, Transport
 from scenario.world import TeamWorld
 
 if TYPE_CHECKING:
@@ -127,8 +128,9 @@ class Team(Protocol):
     def start(self, setup: TeamSetup) -> None:
         """Bring up the netsim and one agent per UAV (or check that they are there)."""
 
-    def connect(self, handler: Handler) -> Transport:
-        """The coordinator's transport, delivering to ``handler``."""
+    def connect(self, handler: Handler, peer_handler: PeerHandler | None = None) -> Transport:
+        """The coordinator's transport, delivering messages to ``handler`` and the liveliness of
+        the agents and the netsim to ``peer_handler``."""
 
     def grace_s(self, budget_s: float) -> float:
         """How long after a stage's deadline the coordinator waits for late commits."""
@@ -159,6 +161,10 @@ class Team(Protocol):
 
     def finish(self) -> dict[str, Any]:
         """The netsim's statistics, once the mission's last messages have settled."""
+
+    def stats_now(self, timeout_s: float) -> dict[str, Any]:
+        """The netsim's statistics as they stand (an interrupted mission), without waiting for
+        messages to settle; ``{}`` if it does not answer within ``timeout_s``."""
 
     def agent_reports(self, clock: StageClock) -> list[dict[str, Any]]:
         """Per agent: the counters and refusals it reported (``rejected``, ``counters``)."""

@@ -69,13 +69,14 @@ def test_a_first_stage_message_that_overtakes_its_start_waits_for_the_positions(
 
 
 def _command(action: m.FaultAction, argument: str) -> bytes:
-    return m.encode(m.FaultCommand(mission=MISSION, sender=m.COORDINATOR, action=action, argument=argument), KEY)
+    cmd = m.FaultCommand(mission=MISSION, sender=m.COORDINATOR, action=action, argument=argument)
+    return m.encode(cmd, KEYS.coordinator_key())
 
 
 def test_the_command_log_says_what_each_live_command_met() -> None:
     """A clear says how many faults it ended (0: no fault of that name), every command the stage
     the radio had routed traffic of (a window from there on has already begun)."""
-    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral"), KEY)
+    core = NetsimCore(MISSION, LinkModel(3, 3.0, "lateral"), KEYS)
     core.on_fault(_command(m.FaultAction.ADD, '{"kind": "loss", "p": 0.5, "name": "lossy"}'), 0.0)
     _fly(core, 1.0, 2.0)  # stages 0..2
     core.on_fault(_command(m.FaultAction.CLEAR, "nosuchname"), 4.0)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import msgpack
 import numpy as np
 import pytest
@@ -13,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from netsim import messages as m
-from netsim.errors import MessageError, NetsimError
+from netsim.errors import MessageError
 
 pytestmark = pytest.mark.unit
 

@@ -26,7 +26,6 @@ from _scale import examples
 from _security_harness import (
     AGENT_INBOUND_KINDS,
     KEY,
-    one_key,
     MISSION,
     POSITIONS,
     SPEC,
@@ -36,6 +35,7 @@ from _security_harness import (
     hostile_message,
     make_agent,
     mutate_bytes,
+    one_key,
     total,
 )
 from hypothesis import HealthCheck, Phase, assume, given, settings
