@@ -104,12 +104,12 @@ def ack(src, dst, seq=0, stage=0, key=None):
                           acked_seq=seq), key)
 
 
-def setup_team(endpoint, xs, key=None):
+def setup_team(endpoint, xs, keys=None):
     agents = [Client(endpoint, Node.agent(i)) for i in range(len(xs))]
     coord = Client(endpoint, Node.coordinator(), peers=True)
     for i, x in enumerate(xs):
         agents[i].t.publish("telemetry", m.encode(
-            m.Telemetry(mission=MISSION, sender=i, position=[float(x), 0.0]), key))
+            m.Telemetry(mission=MISSION, sender=i, position=[float(x), 0.0]), keys and keys.agent_key(i)))
     # positions reach the netsim asynchronously (other sessions): wait until it knows them all
     wait_until(lambda: None not in coord.t.query_stats()["positions"].values(), 5,
                "the netsim to know every agent's position (telemetry)")
@@ -385,15 +385,20 @@ def test_relay_exits_with_its_parent_on_stdin_eof(tmp_path):
 
 
 def test_authenticated_relay(tmp_path):
-    key = os.urandom(32)
+    key = os.urandom(32)  # the mission secret every part derives its keys from
+    keys = m.Keyring.from_secret(key, m.Party.NETSIM, 2)
     r = start_relay(tmp_path, agents=2, comm_range=10, key=key)
-    agents, coord = setup_team(r.endpoint, [0, 1], key=key)
+    agents, coord = setup_team(r.endpoint, [0, 1], keys=keys)
     try:
-        agents[0].t.send_radio(1, ack(0, 1, seq=1))           # unsigned: dropped
-        agents[0].t.send_radio(1, ack(0, 1, seq=2, key=key))  # signed: delivered
+        agents[0].t.send_radio(1, ack(0, 1, seq=1))  # unsigned: dropped
+        agents[0].t.send_radio(1, ack(0, 1, seq=2, key=keys.agent_key(1)))  # agent 1's key on agent 0's: dropped
+        agents[0].t.send_radio(1, ack(0, 1, seq=3, key=keys.agent_key(0)))  # agent 0's own: delivered
         assert agents[1].wait(lambda: agents[1].radio())
-        assert [x.seq for x in agents[1].radio()] == [2]
-        assert coord.t.query_stats()["rejected"] == {"mac": 1}
+        assert [x.seq for x in agents[1].radio()] == [3]
+        [(_, payload)] = [x for x in agents[1].inbox if x[0] == "radio"]
+        assert m.verify(payload, keys.delivery_key(1))  # re-signed for agent 1
+        stats = coord.t.query_stats(key=keys.coordinator_key())  # signed with the coordinator's key
+        assert stats["rejected"] == {"mac": 2} and stats["refused_by_sender"] == {"0": 2}
     finally:
         for c in agents + [coord]:
             c.t.close()

@@ -28,6 +28,7 @@ import zenoh
 
 from netsim import keys
 from netsim import messages as m
+from netsim.messages.framing import ITEMS
 from netsim.zenoh_transport import client_config, free_tcp_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,7 +77,8 @@ class HandMission:
     n : int
         Team size.
     key_file : path
-        Mission key file (mode 0600), given to every child with ``--key-file``.
+        A mission secret's file (mode 0600), given to every child with ``--key-file``; or a
+        directory of party files (``coopsearch keys generate``): each child gets its own.
     workdir : path
         Where agent statistics files go.
     comm_range : float, optional
@@ -110,7 +112,7 @@ class HandMission:
             self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
             args = [sys.executable, "-m", "coordinator.cli", "netsim", str(self.scenario),
                     "--listen", self.endpoint, "--mission", self.mission,
-                    "--key-file", str(self.key_file), "--watch-stdin"]
+                    "--key-file", str(self.party_key("netsim")), "--watch-stdin"]
             if self.comm_range is not None:
                 args += ["--comm-range", repr(float(self.comm_range))]
             if self.netsim_config is not None:
@@ -132,10 +134,14 @@ class HandMission:
             env["COOPSEARCH_TEST_AGENT_STATS"] = str(self.stats_path(i))
             args = [sys.executable, str(HERE / "_counting_agent.py"), "--id", str(i),
                     "--connect", self.endpoint, "--mission", self.mission,
-                    "--key-file", str(self.key_file), "--watch-stdin", str(self.scenario)]
+                    "--key-file", str(self.party_key(f"agent-{i}")), "--watch-stdin", str(self.scenario)]
             if self.agent_config is not None:
                 args += ["--zenoh-config", str(self.agent_config)]
             self.agents.append(self._popen(args, env))
+
+    def party_key(self, party: str) -> Path:
+        """The key file of ``party`` (``netsim``, ``coordinator``, ``agent-<i>``)."""
+        return self.key_file / f"{party}.key" if self.key_file.is_dir() else self.key_file
 
     def stats_path(self, i: int) -> Path:
         return self.workdir / f"agent{i}.json"
@@ -427,11 +433,12 @@ class Rogue:
         if "wrong_version" in a and caught:
             for _ in range(6):
                 key, data = self._pick(caught)
-                if len(data) > 2 and data[0] == 0x99 and data[1] == m.WIRE_VERSION:
+                array = 0x90 | ITEMS  # msgpack fixarray header of the envelope
+                if len(data) > 2 and data[0] == array and data[1] == m.WIRE_VERSION:
                     for v in (m.WIRE_VERSION + 1, 0):
-                        self._put("wrong_version", key, bytes([0x99, v]) + data[2:])
+                        self._put("wrong_version", key, bytes([array, v]) + data[2:])
                         self._put("wrong_version", keys.radio_rx(self.mission, int(rng.integers(self.n))),
-                                  bytes([0x99, v]) + data[2:])
+                                  bytes([array, v]) + data[2:])
         if "impersonate" in a:
             # A non-neighbour claiming to be a neighbour: on radio/tx/5 with header sender 2
             # (unsigned, wrong key, and authentic bytes of agent 2), and into agent 1's inbox.

@@ -61,7 +61,8 @@ def test_agent_exits_0_after_shutdown_with_watch_stdin(tmp_path: Path) -> None:
         try:
             coord.wait_for_peers([("agent", 0)], timeout=20)
             coord.publish("stage", m.encode(m.Shutdown(mission=hm.mission, sender=m.COORDINATOR,
-                                                       reason="test"), key))
+                                                       reason="test"),
+                                           m.Keyring.from_secret(key, m.Party.COORDINATOR, 1).control_key()))
             rc = hm.wait_agents(timeout=15)[0]
         finally:
             coord.close()

@@ -15,13 +15,14 @@ rogue, which is the centralised one; every refusal is counted — by the netsim 
 report's ``"rejected"``), by the agents (read through :mod:`_counting_agent`, since the report
 does not carry them) and by the coordinator's stage clock.
 
-Known gap, pinned as ``xfail(strict=True)`` (see ``docs/security.md``):
+Closed gaps (see ``docs/security.md``):
 
-* ``radio/rx/<i>`` is open to every client: a rogue that forwards captured radio traffic
-  straight into the inboxes defeats the netsim's range model (a "wormhole").
-
-Closed: ``netsim/stats`` answers are signed with the mission key and the coordinator hears
-every replier, so a rogue queryable's forged statistics are refused (G3).
+* the netsim re-signs every delivery with its recipient's delivery key, and an agent accepts
+  nothing else on ``radio/rx/<i>``: a rogue that forwards captured radio traffic straight into
+  the inboxes (a "wormhole") is refused, and the range model holds (G2);
+* the netsim routes each transmission once: replays of captured messages are refused (G5);
+* ``netsim/stats`` answers are signed with the coordinator's key and the coordinator hears
+  every replier, so a rogue queryable's forged statistics are refused (G3).
 """
 
 from __future__ import annotations
@@ -44,12 +45,6 @@ from netsim.zenoh_transport import client_config, query_stats
 from scenario import load_scenario
 
 pytestmark = pytest.mark.processes
-
-#: The attacks of these tests include a flood; G6 in docs/security.md: every flooded message is decoded by the
-#: netsim and the coordinator, so on a busy 2-core machine a stage can pass its deadline. Until the netsim
-#: refuses unauthenticated bytes before decoding and bounds the work per sender, they may fail.
-FLOODED = pytest.mark.xfail(strict=False, reason="G6 (docs/security.md): the rogue's flood can delay stages past "
-                             "their deadline on a busy 2-core machine; the team then flies contingencies")
 
 EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 STAGES = 8
@@ -117,7 +112,6 @@ def _sum(dicts: list[dict], key: str) -> dict[str, int]:
     return out
 
 
-@FLOODED
 def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch) -> None:
     scenario = load_scenario(EXAMPLE1)
     n = scenario.team.n_vehicles
@@ -143,31 +137,27 @@ def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch
     assert j["contingency_stages"] == {} and j["missing_commits"] == {}
     assert j["team_return"] == baseline.team_return
 
-    # The netsim refused and counted: forged/unsigned (mac), wrong version, garbage
-    # (malformed), authentic bytes on another sender's key or bad ids (sender_mismatch),
-    # forged fault commands, forged telemetry.
+    # The netsim refused and counted, before decoding anything, whatever does not verify under
+    # the key its key expression names (mac): garbage, forgeries, wrong versions, authentic
+    # bytes on another sender's key, forged fault commands and telemetry; and the authentic
+    # replays on their own sender's key, as replays or (older stages) stale.
     rejected = _netsim_rejected(j)
-    for reason in ("mac", "version", "malformed", "sender_mismatch", "fault_command", "telemetry"):
-        assert rejected.get(reason, 0) > 0, (reason, rejected)
+    assert rejected.get("mac", 0) > 0, rejected
+    assert rejected.get("replay", 0) + rejected.get("stale", 0) > 0, rejected
     assert "internal_error" not in rejected, rejected
-    # The team's own traffic was never dropped (the flight above is the fault-free one). The
-    # netsim does route the rogue's replays of authentic old-stage messages, and can drop
-    # one, rarely, for range; any drop must be explained by those replays.
-    drops = j["messages"]["totals"]["dropped_range"] + j["messages"]["totals"]["dropped_fault"]
-    assert drops <= rogue.sent["replay_old_stage"], (drops, rogue.sent)
+    # It routed nothing of the rogue's: nothing was dropped (the flight is the fault-free one).
+    assert j["messages"]["totals"]["dropped_range"] + j["messages"]["totals"]["dropped_fault"] == 0, j["messages"]
 
     # Every agent refused and counted what reached its inbox or the stage channel unrouted.
     assert all(a.get("done") and a.get("shutdown_reason") == "mission complete" for a in agents), agents
     agent_rejected = _sum(agents, "rejected")
     agent_counters = _sum(agents, "counters")
     for a in agents:
-        # Garbage, truncations, forgeries, wrong versions on rx/<i> and control/stage: an
-        # agent checks the MAC before it parses anything, so all of it counts as "mac".
+        # Garbage, truncations, forgeries, wrong versions, and captured radio messages put
+        # straight into an inbox (not re-signed by the netsim for it) on rx/<i> and
+        # control/stage: an agent checks the MAC before it parses anything: all "mac".
         assert a["rejected"].get("mac", 0) > 0, a
-    # Authentic replays (old stages, straight into inboxes, the wrong inbox) are the
-    # protocol's business: dropped as stale, duplicate or not addressed to this agent.
-    assert agent_counters.get("duplicate", 0) + agent_counters.get("stale", 0) > 0, agent_counters
-    assert agent_counters.get("not_neighbour", 0) > 0, agent_counters
+    # Replayed stage starts (authentic, of earlier stages) are the protocol's business.
     assert agent_counters.get("stale_stage_start", 0) > 0, agent_counters
     assert not any(k.startswith("inconsistent") for k in agent_counters), agent_counters
 
@@ -190,6 +180,13 @@ def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch
                      indent=1))
 
 
+def _stats_key(key_file: Path) -> bytes:
+    """The coordinator's key, which the netsim signs its statistics with."""
+    keys = m.load_keyring(m.Party.COORDINATOR, load_scenario(EXAMPLE1).team.n_vehicles, path=key_file)
+    assert keys is not None
+    return keys.coordinator_key()
+
+
 def _netsim_only(tmp_path: Path) -> HandMission:
     """A mission of no agents: just the netsim (router) of EXAMPLE1, with a key."""
     key_file = tmp_path / "k"
@@ -201,10 +198,8 @@ def test_rogue_cannot_forge_the_netsim_statistics(tmp_path: Path) -> None:
     """A rogue queryable on ``netsim/stats`` answers with forged JSON, plain and in the signed
     form with a wrong MAC: a query with the mission key hears it (it is in play) and takes the
     netsim's signed answer, every time."""
-    from netsim.messages import load_key
-
     with _netsim_only(tmp_path) as hm:
-        key = load_key(hm.key_file)
+        key = _stats_key(hm.key_file)
         rogue = zenoh.open(client_config(hm.endpoint))
         coordinator = zenoh.open(client_config(hm.endpoint))
         try:
@@ -236,9 +231,7 @@ def test_statistics_signed_with_another_key_are_refused(tmp_path: Path) -> None:
 
     rogue_key = bytes(range(32))
     with _netsim_only(tmp_path) as hm:
-        from netsim.messages import load_key
-
-        key = load_key(hm.key_file)
+        key = _stats_key(hm.key_file)
         other_mission = hm.mission + "x"
         rogue = zenoh.open(client_config(hm.endpoint))
         coordinator = zenoh.open(client_config(hm.endpoint))
@@ -297,25 +290,26 @@ def _range_limited(scenario) -> np.ndarray:
     return limited.trajectory
 
 
-@pytest.mark.xfail(strict=True, reason="radio/rx/<i> is open to every client: forwarding "
-                   "captured radio traffic into the inboxes defeats the range model")
 def test_rogue_cannot_bypass_the_radio_range(tmp_path: Path, monkeypatch) -> None:
     """comm_range 3 < max_separation 5: the netsim drops out-of-range messages and the team
     flies segments; a rogue relaying every captured ``radio/tx`` message into its recipient's
-    ``radio/rx`` inbox reconnects them (all bytes authentic, so the MAC cannot tell).
-    (Without the rogue, the real-process run equals the in-memory one.)"""
+    ``radio/rx`` inbox would reconnect them, but what it relays is signed with its sender's
+    key, not with the netsim's delivery key for the recipient: every copy is refused, and the
+    team flies what the range allows. (Without the rogue, the real-process run equals the
+    in-memory one.)"""
     scenario = load_scenario(EXAMPLE1)
     limited = _range_limited(scenario)
-    report, *_ = _fly_attacked(tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
-                               attacks=("wormhole",), comm_range=3.0, rogue_cls=Wormhole)
+    report, _, rogue, _, agents = _fly_attacked(tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
+                                                attacks=("wormhole",), comm_range=3.0, rogue_cls=Wormhole)
+    assert rogue.sent["wormhole"] > 100 and not rogue.errors, (rogue.sent, rogue.errors[:3])
     assert np.array_equal(report.trajectory, limited), \
         "the rogue's relaying changed what the range-limited team flew"
+    assert all(a["rejected"].get("mac", 0) > 0 for a in agents), agents
 
 
 DEPLOY = ROOT / "deploy" / "zenoh"
 
 
-@FLOODED
 def test_hardened_router_stops_an_insider_wormhole_and_forged_stats(tmp_path: Path, monkeypatch) -> None:
     """The same wormhole and stats forgery by an *insider* (valid router credentials, no
     mission key), against a netsim run with ``deploy/zenoh/router-usrpwd-acl.json5``: the

@@ -18,6 +18,7 @@ the shipped example files in ``deploy/zenoh/`` (TLS ones with certificates made 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import os
 import select
@@ -101,12 +102,17 @@ def relay(tmp_path: Path, config: Path, *, scheme: str = "tcp", host: str = "127
     raise AssertionError("no free port")
 
 
+_SEQ = itertools.count(1)
+
+
 def exchange(endpoint: str, config: Path | None, key: bytes | None = None) -> dict[str, Any]:
     """Agents 0 and 1 and a coordinator connect with ``config``; agent 0 sends agent 1 one
     signed radio message through the netsim. Returns the netsim's statistics, with
     ``delivered_now``: the radio deliveries this exchange added."""
     inbox: list[bytes] = []
     cfg = None if config is None else str(config)
+    # Every party's keys, derived from the mission secret as the netsim does.
+    keys = None if key is None else m.Keyring.from_secret(key, m.Party.NETSIM, 2)
     nodes: list[ZenohTransport] = []
     try:
         a0 = ZenohTransport(MISSION, Node.agent(0), endpoint, lambda ch, p: None, config_file=cfg)
@@ -118,14 +124,16 @@ def exchange(endpoint: str, config: Path | None, key: bytes | None = None) -> di
         nodes.append(coord)
         for i, t in enumerate((a0, a1)):
             t.publish("telemetry", m.encode(m.Telemetry(mission=MISSION, sender=i,
-                                                        position=np.array([float(i)])), key))
+                                                        position=np.array([float(i)])),
+                                      keys and keys.agent_key(i)))
         wait_until(lambda: None not in coord.query_stats()["positions"].values(), 5,
                    "the netsim to know both positions (telemetry)")
         before = coord.query_stats()["totals"]["delivered"]
-        msg = m.Ack(mission=MISSION, sender=0, recipient=1, stage=0, seq=1, acked_seq=0)
-        a0.send_radio(1, m.encode(msg, key))
+        # A new transmission each exchange: the netsim routes each once.
+        msg = m.Ack(mission=MISSION, sender=0, recipient=1, stage=0, seq=next(_SEQ), acked_seq=0)
+        a0.send_radio(1, m.encode(msg, keys and keys.agent_key(0)))
         assert a1.run(until=lambda: bool(inbox), timeout=5), "the message did not arrive"
-        assert m.decode(inbox[0], key) == msg
+        assert m.decode(inbox[0], keys and keys.delivery_key(1)) == msg  # as the netsim re-signed it
         stats = coord.query_stats()
         stats["delivered_now"] = stats["totals"]["delivered"] - before
         return stats
