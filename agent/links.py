@@ -26,7 +26,11 @@ commits too the netsim holds them, so an early copy would only queue behind the 
 stage's start retransmits one not yet acknowledged.
 
 Beacons carry the sender's contingency: what each neighbour flies next is remembered here,
-for a stage in which the link to it is down.
+for a stage in which the link to it is down (:meth:`LinkSensing.current`). A neighbour flies
+a plan of its own only in a stage whose round it ran with us, over a link we decided up, and
+its report of what it flies after that plan can be lost (the stage may end before it is
+retransmitted, and the neighbour crash): so only a report heard since the last stage the link
+was up here says what it flies now.
 """
 
 from __future__ import annotations
@@ -131,6 +135,8 @@ class LinkSensing:
         self._early: dict[int, tuple[Link, Send | None]] = {}
         self._early_stage: int | None = None
         self._known: dict[int, Known] = {}
+        # The last stage whose link to each neighbour was up here (absent: none yet).
+        self._up: dict[int, int] = {}
 
     # -- neighbours ----------------------------------------------------------------------
 
@@ -157,6 +163,23 @@ class LinkSensing:
     def known(self, peer: int) -> Known | None:
         """What ``peer`` was last heard to fly next."""
         return self._known.get(peer)
+
+    def current(self, peer: int) -> Known | None:
+        """What ``peer`` flies from the current stage on, as far as known for sure: its newest
+        report, unless that is not newer than the last stage the link to ``peer`` was up here
+        (``peer`` may have flown a plan in it, whose report of what follows was lost). None
+        then, and when nothing was heard."""
+        known = self._known.get(peer)
+        if known is None:
+            return None
+        up = self._up.get(peer)
+        link = self.links.get(peer)
+        if link is not None and link.status == LinkStatus.UP and self.stage is not None:
+            up = self.stage
+        if up is not None and known.stage <= up:
+            self.counters["stale_contingency"] += 1
+            return None
+        return known
 
     # -- the stage's links -----------------------------------------------------------------
 
@@ -191,6 +214,7 @@ class LinkSensing:
         this end opens. Returns the beacons to send."""
         early = self._early if self._early_stage == stage else {}
         self._early, self._early_stage = {}, None
+        self._note_up()
         self.links, self.stage, self.probe_at = {}, stage, probe_at
         out: list[Send] = []
         for peer, alive in self.alive.items():
@@ -214,8 +238,17 @@ class LinkSensing:
 
     def reset(self) -> None:
         """No stage under way (a rejoin): drop the stage's links and the early ones."""
+        self._note_up()
         self.links, self.stage = {}, None
         self._early, self._early_stage = {}, None
+
+    def _note_up(self) -> None:
+        """The current stage's links are dropped: remember which were up (see :meth:`current`)."""
+        if self.stage is None:
+            return
+        for peer, link in self.links.items():
+            if link.status == LinkStatus.UP:
+                self._up[peer] = self.stage
 
     def probe_next(self, stage: int, algorithm: str, contingency: np.ndarray) -> list[Send]:
         """On committing the stage before ``stage``: open the links of ``stage`` that this end

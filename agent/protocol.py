@@ -34,7 +34,8 @@ What is safe. With faults that start and end at stage boundaries (link down, one
 both, partitions, range, crashes and restarts at stage boundaries) both ends of every
 link reach the same up/down verdict, each segment runs the exact algorithm on its own,
 and across every down link the right vehicle flies its contingency while the left one
-plans against it: no separation violation can occur (see ``docs/faults.md``). Losses
+plans against it, or flies its own if it has not heard it since it last planned with that
+neighbour: no separation violation can occur (see ``docs/faults.md``). Losses
 inside a stage can make the two ends disagree; that residual risk is measured.
 """
 
@@ -497,9 +498,11 @@ class AgentProtocol:
         if left is not None and left.status == LinkStatus.DOWN:
             fixed = self.contingency  # head of a segment: fly the contingency
         if right is not None and right.status == LinkStatus.DOWN and fixed is None:
-            known = self.links.known(self.index + 1)
+            known = self.links.current(self.index + 1)
             if known is None:
-                fixed = self.contingency  # nothing known to plan against: fly our own
+                # Nothing sure to plan against (none heard, or the neighbour may have flown a
+                # plan since): fly our own, feasible with its contingency.
+                fixed = self.contingency
             else:
                 right_path = self.world.roll(known.path, self.stage - known.stage)
         return Segment(first=first, last=last, fixed=fixed, right_path=right_path)

@@ -14,8 +14,9 @@ Segments (faults). Across a link that is down for the stage:
 * the vehicle on the right (the segment's *head*) flies its contingency: its candidate
   set is that one path;
 * the vehicle on the left (the segment's *tail*) plans constrained to the right
-  vehicle's last known contingency (Algorithm 4.3 against a fixed path). If it knows no
-  contingency of that neighbour it flies its own.
+  vehicle's last known contingency (Algorithm 4.3 against a fixed path). If it has heard
+  none since the last stage the link was up (the neighbour may have flown a plan then:
+  :meth:`~agent.links.LinkSensing.current`) it flies its own.
 
 So every pair across a broken link is (plan feasible with contingency) or (contingency,
 contingency), and contingencies of a once-feasible team are mutually feasible.
