@@ -17,7 +17,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from agent.runner import AgentRunner
-from coordinator.mission import MemoryTeam, StageRecord, TeamSetup, fly
+from coordinator.mission import Flight, MemoryTeam, StageRecord, TeamSetup, fly
 from netsim.faults import Fault, FaultSchedule, fault_from_dict
 from netsim.linkmodel import LinkModel, Verdict
 from netsim.memory import MemoryNetwork
@@ -359,6 +359,62 @@ class InstrumentedTeam(MemoryTeam):
         peer: PeerHandler = runner.peer
         return CountingTransport(self.net.attach(Node.agent(index), _counting_handler(index, runner.handle, self.log),
                                                  peer), self.log)
+
+
+#: Selects radio messages to lose at their sender: ``(stage, kind, sender, recipient)``.
+DropRule = Callable[[int, str, int, int], bool]
+
+
+class DroppingTransport:
+    """Transport proxy of one agent: the radio messages ``drop`` selects never leave it."""
+
+    def __init__(self, inner: Any, drop: DropRule, dropped: Counter) -> None:
+        self._inner = inner
+        self._drop = drop
+        self._dropped = dropped
+        self.node = inner.node
+        self.mission = inner.mission
+
+    def send_radio(self, dst: int, payload: bytes) -> None:
+        h = peek_header(payload)
+        if self._drop(h.stage, h.kind, self.node.id, dst):
+            self._dropped[(h.stage, h.kind, self.node.id, dst)] += 1
+            return
+        self._inner.send_radio(dst, payload)
+
+    def publish(self, channel: str, payload: bytes) -> None:
+        self._inner.publish(channel, payload)
+
+    def now(self) -> float:
+        return self._inner.now()
+
+    def call_later(self, delay: float, fn: Callable[[], None]) -> Any:
+        return self._inner.call_later(delay, fn)
+
+    def close(self) -> None:
+        self._inner.close()
+
+
+class DroppingTeam(MemoryTeam):
+    """A :class:`MemoryTeam` whose agents lose exactly the radio messages ``drop`` selects
+    (every copy, restarted processes too), counted in :attr:`dropped`."""
+
+    def __init__(self, drop: DropRule, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.drop = drop
+        self.dropped: Counter = Counter()
+
+    def attach_agent(self, index: int, runner: AgentRunner) -> Any:
+        return DroppingTransport(super().attach_agent(index, runner), self.drop, self.dropped)
+
+
+def run_dropping(case: Case, drop: DropRule, *, budget_s: float = 1.0) -> tuple[Flight, Counter]:
+    """Fly ``case`` on a :class:`DroppingTeam`: the flight, and what was dropped."""
+    world = LatticeTeam.of(case.spec, case.field, 0, case.positions, stages=case.stages, comm_range=case.comm_range)
+    team = DroppingTeam(drop, algorithm=case.algorithm)
+    flight = fly(team, TeamSetup(world, case.stages, faults=case.schedule(), seed=case.seed), case.algorithm,
+                 budget_s=budget_s)
+    return flight, team.dropped
 
 
 def run_instrumented(case: Case, *, mission: str = "memory", budget_s: float = 1.0,

@@ -34,6 +34,8 @@ from _faults_common import (
     late_stages,
     lattice_case,
     lossy_schedule,
+    random_field,
+    run_dropping,
     run_instrumented,
     safe_schedule,
     verdict_counts,
@@ -47,6 +49,7 @@ from hypothesis import strategies as st
 from coordinator.mission import Flight, MemoryTeam, run_lattice_memory_mission
 from coordinator.mission.analysis import segments
 from netsim.faults import FaultSchedule, fault_from_dict
+from netsim.messages import ContingencyUpdate
 from planners import LatticeSpec
 
 pytestmark = pytest.mark.memory
@@ -112,6 +115,57 @@ def test_safe_class_never_leaves_the_band(case: Case) -> None:
             still_down = crashed_at(case.faults, u + 1)
             if f["agent"] not in still_down:
                 assert f["agent"] not in r.records[u + 1].missing
+
+
+# --------------------------------------------------------------------------- lost reports
+
+def _reports(stage: int, kind: str, sender: int, recipient: int) -> bool:
+    """Every ContingencyUpdate: a report of what its sender flies next that no commit waits for."""
+    return kind == ContingencyUpdate.KIND
+
+
+def test_a_lost_report_then_a_crash_keeps_the_band() -> None:
+    """Best leader, N = 2: in stage 1 UAV 1 commits a plan, its report of what it flies next is
+    lost, and it crashes before stage 2. UAV 0 last heard UAV 1's contingency before that plan:
+    rolled on, it is not what UAV 1's autopilot flies, so UAV 0 flies its own contingency."""
+    spec = LatticeSpec(lookahead=3, min_separation=1, max_separation=5)
+    case = Case(spec, random_field(0, (8, 12)), np.array([4, 7]), 3, "best-leader", 5.0,
+                [{"kind": "crash", "agent": 1, "from_stage": 2}], seed=0, field_seed=0)
+    r, dropped = run_dropping(case, lambda stage, kind, sender, recipient: stage == 1 and _reports(
+        stage, kind, sender, recipient))
+    assert dropped == {(1, ContingencyUpdate.KIND, 1, 0): 1}, dropped
+    assert not band_violations(r.trajectory, spec), r.trajectory.tolist()
+    assert r.records[2].contingency == {0: True, 1: True}
+
+
+def _crash_case(seed: int, algorithm: str) -> Case:
+    """N = 2..4, L = 2..3, 3..6 stages, one UAV down for two stages from stage 1 or later (so a
+    stage with its links up comes before)."""
+    rng = np.random.default_rng([seed, 7])
+    n = int(rng.integers(2, 5))
+    spec = LatticeSpec(lookahead=int(rng.integers(2, 4)), min_separation=1, max_separation=5)
+    pos = 4 + np.concatenate([[0], np.cumsum(rng.integers(2, 5, size=n - 1))])
+    stages = int(rng.integers(3, 7))
+    start = int(rng.integers(1, stages - 1))
+    crash = {"kind": "crash", "agent": int(rng.integers(0, n)), "from_stage": start, "until_stage": start + 2}
+    field = random_field(seed, (stages + spec.lookahead + 1, int(pos[-1]) + 6))
+    return Case(spec, field, pos, stages, algorithm, 5.0, [crash], seed=seed, field_seed=seed)
+
+
+@pytest.mark.parametrize("algorithm", ["optimal", "best-leader", "best-paths"])
+def test_crashes_keep_the_band_with_every_report_lost(algorithm: str) -> None:
+    """Crashes at stage boundaries with every ContingencyUpdate lost: a UAV whose right
+    neighbour's report after a stage with their link up is missing never plans against an
+    older one."""
+    for seed in range(examples(16)):
+        case = _crash_case(seed, algorithm)
+        r, _ = run_dropping(case, _reports, budget_s=BUDGET_S)
+        STAGES_FLOWN["lost reports"] += case.stages
+        viol = band_violations(r.trajectory, case.spec)
+        if viol:
+            k, a, gap = viol[0]
+            pytest.fail(f"seed {seed}: violation at stage {k}, UAVs {a}-{a + 1}, spacing {gap}: "
+                        f"{explain_stage(r.records[k], [a, a + 1])}; replay: {case.repro()}")
 
 
 # --------------------------------------------------------------------------- lossy: measured
