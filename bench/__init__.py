@@ -25,6 +25,7 @@ BENCHMARKS: dict[str, str] = {
     "containers": "bench.containers",
     "recording": "bench.recording",
     "sweep": "bench.sweep",
+    "flood": "bench.flood",
 }
 
 

@@ -394,7 +394,9 @@ class NetsimCore:
     def refused(self) -> Counter[str]:
         """Every refusal so far, by reason (screened ones included)."""
         out = Counter(self.rejected)
-        out.update(self.screened)
+        # A copy first (one C call, so atomic under the GIL): the relay's callbacks count
+        # screened refusals without the lock a statistics query takes.
+        out.update(dict(self.screened))
         return out
 
     def stats(self) -> dict[str, Any]:
@@ -402,7 +404,7 @@ class NetsimCore:
         s = self.link.stats()
         s["mission"] = self.mission
         s["rejected"] = dict(sorted(self.refused().items()))
-        s["refused_by_sender"] = {str(i): n for i, n in sorted(self.refused_by_sender.items())}
+        s["refused_by_sender"] = {str(i): n for i, n in sorted(dict(self.refused_by_sender).items())}
         s["commands"] = list(self.commands)
         totals: dict[str, int] = {}
         for per in self.kinds.values():

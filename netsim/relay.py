@@ -56,7 +56,7 @@ from .faults import FaultSchedule
 from .linkmodel import METRICS, LinkModel
 from .messages import Party, load_keyring, seal_stats
 from .stdin_watch import watch_stdin
-from .zenoh_transport import open_session, router_config, use_mission_runtime
+from .zenoh_transport import RELAY_RUNTIME, open_session, router_config, use_mission_runtime
 
 __all__ = ["Relay", "configure_parser", "run", "main"]
 
@@ -107,13 +107,14 @@ class Relay:
             self._rx = [s.declare_publisher(keys.radio_rx(m, d), congestion_control=_BLOCK)
                         for d in range(n)]
 
-            def inbound(kind: Inbound):
+            def inbound(kind: Inbound) -> zenoh.handlers.Callback:
                 def cb(sample: zenoh.Sample) -> None:
-                    # Routed right here: a hand-over to another thread would cost every hop
-                    # a thread wake-up and a GIL transfer (measured: ~15 % of a hop).
                     if not self._stopping.is_set():
                         self._receive(kind, str(sample.key_expr), sample.payload.to_bytes())
-                return cb
+                # Run on the network thread that read the sample (not queued for a Python thread
+                # of the subscriber's): a flooding client then slows its own link, and what the
+                # others send is not queued behind its bytes.
+                return zenoh.handlers.Callback(cb, indirect=False)
 
             self._subs = [
                 s.declare_subscriber(keys.radio_tx_all(m), inbound(Inbound.RADIO)),
@@ -154,7 +155,7 @@ class Relay:
 
     def stats(self) -> dict[str, Any]:
         """The netsim statistics plus a ``relay`` section (uptime, forwarded, queued)."""
-        with self._lock, self._screen_lock:
+        with self._lock:  # not the screening's lock: a flood must not hold up the answer
             s = self.core.stats()
             s["relay"] = {"uptime_s": time.monotonic() - self.started,
                           "forwarded": self.forwarded, "delayed_queued": len(self._delayed),
@@ -315,7 +316,7 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    use_mission_runtime()  # this process holds one session: the router's
+    use_mission_runtime(RELAY_RUNTIME)  # this process holds one session: the router's
     relay = Relay(core, args.listen, config_file=args.zenoh_config)
     try:
         relay.start()

@@ -48,6 +48,7 @@ __all__ = [
     "client_config",
     "open_session",
     "RUNTIME",
+    "RELAY_RUNTIME",
     "use_mission_runtime",
     "ZenohTimer",
     "ZenohTransport",
@@ -138,12 +139,17 @@ def client_config(connect: str | Iterable[str], *, config_file: str | None = Non
 RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
            "net: (handover: app), app: (worker_threads: 1))")
 
+#: The netsim's runtime: as :data:`RUNTIME`, with two worker threads. The router reads every
+#: client's link and runs the netsim's callbacks on the thread that read the sample; with one
+#: thread, a client that floods its link holds up every other link's samples behind its own.
+RELAY_RUNTIME = RUNTIME.replace("worker_threads: 1", "worker_threads: 2")
 
-def use_mission_runtime() -> None:
-    """Have this process's Zenoh runtime be :data:`RUNTIME`, unless ``$ZENOH_RUNTIME`` names
-    one. Zenoh reads the variable once, when the process opens its first session: call it
-    before, in a process that will hold just one session."""
-    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
+
+def use_mission_runtime(runtime: str = RUNTIME) -> None:
+    """Have this process's Zenoh runtime be ``runtime``, unless ``$ZENOH_RUNTIME`` names one.
+    Zenoh reads the variable once, when the process opens its first session: call it before,
+    in a process that will hold just one session."""
+    os.environ.setdefault("ZENOH_RUNTIME", runtime)
 
 
 def open_session(conf: zenoh.Config, retry_s: float = 0.0, *, endpoint: str = "",

@@ -163,3 +163,30 @@ def test_a_mission_waiting_for_agents_started_by_hand_names_the_missing_one(
     out, err = capsys.readouterr()
     assert code == 1 and out == ""
     assert one_line_error(err) == "coopsearch: error: agent 3 did not come up within 2 s (no liveliness token)"
+
+
+def test_an_agent_started_with_another_mission_s_key_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Each part with its own file of ``coopsearch keys generate``, but agent 3's of another
+    generation: its Hello is refused, and the error says the netsim refused its messages for
+    their MAC: its key differs."""
+    scenario = EXAMPLES / "scenario.toml"
+    n = load_scenario(scenario).team.n_vehicles
+    assert main(["keys", "generate", str(n), str(tmp_path / "keys")]) == 0
+    assert main(["keys", "generate", str(n), str(tmp_path / "other")]) == 0
+    capsys.readouterr()
+    with _netsim(scenario, tmp_path / "keys" / "netsim.key") as endpoint:
+        agents = [_coopsearch("agent", "--id", str(i), "--connect", endpoint, "--mission", MISSION, "--key-file",
+                              str(tmp_path / ("other" if i == n - 1 else "keys") / f"agent-{i}.key"), str(scenario))
+                  for i in range(n)]
+        up = _agents_up(endpoint)
+        try:
+            wait_until(lambda: up() == set(range(n)), 60, "every agent up")
+            code = main(["mission", str(scenario), "--no-spawn", "--connect", endpoint, "--mission", MISSION,
+                         "--key-file", str(tmp_path / "keys" / "coordinator.key"), "--wait", "2", "--json"])
+        finally:
+            up.close()  # type: ignore[attr-defined]
+            _stop(agents)
+    out, err = capsys.readouterr()
+    assert code == 1 and out == ""
+    line = one_line_error(err)
+    assert f"agent {n - 1}" in line and "its key differs" in line, line

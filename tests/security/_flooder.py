@@ -1,8 +1,8 @@
 """A keyless rogue client that floods a mission's netsim as fast as one client can send.
 
 ``python tests/security/_flooder.py ENDPOINT MISSION N --count K [--config FILE]`` publishes,
-round-robin over the netsim's own keys (``radio/tx/<i>`` and ``telemetry/<i>`` for each of the N
-agents, ``netsim/stage``, ``netsim/fault``), at most K
+round-robin over the keys only the netsim subscribes to (``radio/tx/<i>`` and ``telemetry/<i>``
+for each of the N agents, and ``netsim/stage``), at most K
 messages: random bytes and well-formed unsigned or wrongly signed messages, with BLOCK
 congestion control so that each one reaches the router. It stops early when its stdin closes,
 and prints one JSON line: ``{"sent": ..., "seconds": ...}``. Used by the flood test and by
@@ -37,6 +37,18 @@ def _payloads(mission: str, n: int, rng: np.random.Generator) -> list[bytes]:
     return out
 
 
+def _open(conf: zenoh.Config, within_s: float = 60.0) -> zenoh.Session:
+    """A session, as soon as the router is up (it may start after this process)."""
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("endpoint")
@@ -57,8 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     pool = _payloads(args.mission, args.agents, rng)
     mission, n = args.mission, args.agents
     targets = [keys.radio_tx(mission, i) for i in range(n)] + [keys.telemetry(mission, i) for i in range(n)]
-    targets += [keys.netsim_stage(mission), keys.netsim_fault(mission)]
-    session = zenoh.open(client_config(args.endpoint, config_file=args.config))
+    targets.append(keys.netsim_stage(mission))
+    session = _open(client_config(args.endpoint, config_file=args.config))
     sent, t0 = 0, time.monotonic()
     try:
         pubs = [session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK) for k in targets]
