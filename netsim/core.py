@@ -96,6 +96,10 @@ class NetsimCore:
     def __init__(self, mission: str, link: LinkModel, keys: Keyring | None = None) -> None:
         self.mission = mission
         self.keys = keys
+        #: The ``seq`` of the running mission's stage positions (its coordinator's run), and
+        #: those of the missions before it on this netsim.
+        self.incarnation: int | None = None
+        self._past: set[int] = set()
         self._start(link)
 
     @property
@@ -332,7 +336,11 @@ class NetsimCore:
     def on_stage(self, payload: bytes, t: float, *, screened: bool = False) -> StagePositions | None:
         """A stage starts (the coordinator's :class:`StagePositions` on ``netsim/stage``, at
         time ``t``): record every UAV's position for it, start the mission clock, and release
-        the held messages of the stage (see :meth:`take_released`)."""
+        the held messages of the stage (see :meth:`take_released`).
+
+        Stages only go forward within one coordinator's run (its positions' ``seq``); a stage
+        0 of a run not seen before starts a new mission, and anything else is ``stale_stage``
+        (a replay)."""
         msg = self._decoded(Inbound.STAGE, None, payload, screened)
         if msg is None:
             return None
@@ -345,10 +353,20 @@ class NetsimCore:
         if dims and msg.positions.shape[1] not in dims:
             self._reject("stage_positions")
             return None
-        if msg.stage == 0 and self.t0 is not None:
-            # Another mission on this netsim (parts started by hand): report it as a fresh
-            # netsim would, not on top of the one before.
-            self._start(self.link.fresh())
+        if self.t0 is not None:
+            if msg.seq != self.incarnation:
+                if msg.stage != 0 or msg.seq in self._past:
+                    self._reject("stale_stage")  # another run's, or a replay of one's
+                    return None
+                # Another mission on this netsim (parts started by hand): report it as a fresh
+                # netsim would, not on top of the one before.
+                if self.incarnation is not None:
+                    self._past.add(self.incarnation)
+                self._start(self.link.fresh())
+            elif msg.stage <= self.stage_clock:
+                self._reject("stale_stage")  # a replay: stages only go forward
+                return None
+        self.incarnation = msg.seq
         for i in range(n):
             self.link.set_position(i, msg.positions[i], msg.stage)
         if self.t0 is None:

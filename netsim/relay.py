@@ -15,9 +15,10 @@ as clients) and runs the netsim: it subscribes to ``radio/tx/*``, ``telemetry/*`
 ``control/commit/*`` (a commit says where its UAV will be), ``netsim/stage`` and
 ``netsim/fault``, routes each radio message through the
 :class:`~netsim.linkmodel.LinkModel` (via :class:`~netsim.core.NetsimCore`) and republishes
-it unchanged on ``radio/rx/<dst>`` with BLOCK congestion control, after the fault delay if any
-(each sample is routed on the Zenoh callback thread that received it, under one lock; a
-worker thread only releases the copies a delay fault holds back, from a heap). It answers
+it on ``radio/rx/<dst>``, re-signed for its recipient, with BLOCK congestion control, after
+the fault delay if any. Each sample is screened (its MAC) on the Zenoh network thread that
+read it, which never blocks; what passes goes, in arrival order, to one router thread that
+routes, publishes and releases the copies a delay fault holds back. It answers
 ``netsim/stats`` with the JSON statistics and holds the liveliness token ``alive/netsim/0``.
 
 Stdout carries exactly one line, ``READY <endpoint>``, once the router accepts connections;
@@ -26,9 +27,9 @@ dies with the process that spawned it) closes the session and exits 0; SIGINT (C
 with exit status 130. Exit status 2: bad arguments, fault file or key; 1: the router could not
 start (e.g. port in use). Without a key on an endpoint other than loopback it warns on stderr.
 
-The mission key (HMAC) comes from ``--key-file`` or ``$COOPSEARCH_KEY_FILE`` /
-``$COOPSEARCH_KEY``, never from the command line; with a key, unauthenticated traffic is
-rejected and counted.
+The netsim's keys come from ``--key-file`` or ``$COOPSEARCH_KEY_FILE`` / ``$COOPSEARCH_KEY``
+(its party file, or the mission secret), never from the command line; with keys,
+unauthenticated traffic is refused before it is decoded, and counted.
 """
 
 from __future__ import annotations
@@ -81,7 +82,8 @@ class Relay:
         self.core = core
         self.listen = listen
         self._config_file = config_file
-        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # a new delayed copy
+        # Screened samples, for the router thread (None: only wake it).
+        self._inbox: queue.SimpleQueue[tuple[Inbound, int | None, bytes, float] | None] = queue.SimpleQueue()
         self._delayed: list[tuple[float, int, int, bytes]] = []
         self._dseq = itertools.count()
         self._lock = threading.Lock()  # core state: callbacks, delay worker, stats queries
@@ -124,7 +126,7 @@ class Relay:
                 s.declare_subscriber(keys.netsim_fault(m), inbound(Inbound.FAULT)),
             ]
             self._queryable = s.declare_queryable(keys.netsim_stats(m), self._on_query)
-            self._worker = threading.Thread(target=self._run, name="netsim-worker", daemon=True)
+            self._worker = threading.Thread(target=self._run, name="netsim-router", daemon=True)
             self._worker.start()
             self._token = s.liveliness().declare_token(keys.alive(m, "netsim", 0))
         except Exception:
@@ -132,8 +134,10 @@ class Relay:
             raise
 
     def _receive(self, kind: Inbound, key: str, payload: bytes) -> None:
-        """One inbound sample: screened here, outside the lock (forged bytes cost a MAC and
-        a count, and never delay routing or a statistics query), then handled."""
+        """One inbound sample, on the network thread that read it: screened here, outside the
+        lock (forged bytes cost a MAC and a count, and never wait for routing or a statistics
+        query), then queued for the router thread. Never blocks: a flooding client's link
+        waits for its own samples' screening only, and nothing of it is queued."""
         tx: int | None = None
         if kind in (Inbound.RADIO, Inbound.TELEMETRY, Inbound.COMMIT):
             try:
@@ -145,7 +149,7 @@ class Relay:
             with self._screen_lock:
                 self.core.count_screened(reason, kind, tx)
             return
-        self._process((kind, tx, payload, time.monotonic()))
+        self._inbox.put((kind, tx, payload, time.monotonic()))
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:
@@ -192,16 +196,14 @@ class Relay:
             self.forwarded += 1
         else:
             heapq.heappush(self._delayed, (t + delay, next(self._dseq), dst, payload))
-            self._wake.put(None)  # the worker recomputes its next due time
 
     def _process(self, item: tuple[Inbound, int | None, bytes, float] | None) -> None:
-        """Handle one inbound item (None: none) and deliver the delayed copies now due.
+        """Handle one screened item (None: none) and deliver the delayed copies now due.
 
-        Called on the Zenoh callback thread that received the sample, so a message is routed
-        without a hand-over to another thread; the lock serialises callbacks of different
-        links. Causal order is kept: Zenoh runs the callbacks of one link in order, and a
-        router hands a sample to its local subscribers before it forwards anything that
-        link sent later. Never raises.
+        On the router thread, under the lock (which statistics queries take too). Causal
+        order is kept: Zenoh reads the samples of one link in order, the network threads
+        queue them in that order, and a router hands a sample to its local subscribers before
+        it forwards anything that link sent later. Never raises.
         """
         try:
             with self._lock:
@@ -222,21 +224,22 @@ class Relay:
             print(f"netsim: internal error on {item!r:.80}: {exc!r}", file=sys.stderr)
 
     def _run(self) -> None:
-        # Releases delayed copies when due; woken early when a new one is queued.
+        # Routes what the network threads queue, and releases delayed copies when due.
         while not self._stopping.is_set():
             timeout = 0.2
             if self._delayed:
                 timeout = min(timeout, max(0.0, self._delayed[0][0] - time.monotonic()))
             try:
-                self._wake.get(timeout=timeout)
+                item = self._inbox.get(timeout=timeout)
             except queue.Empty:
-                pass
+                item = None
             if not self._stopping.is_set():
-                self._process(None)
+                self._process(item)
 
     def close(self) -> None:
         """Stop the worker and close the session (idempotent)."""
         self._stopping.set()
+        self._inbox.put(None)
         if self._worker is not None and self._worker is not threading.current_thread():
             self._worker.join(timeout=2.0)
         if self._session is not None:

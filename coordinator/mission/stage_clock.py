@@ -20,6 +20,7 @@ and gone again: it is expected back, and a stage waits for it as for any late co
 from __future__ import annotations
 
 import json
+import secrets
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 from netsim.errors import MessageError
 from netsim.messages import (
     COORDINATOR,
+    MAX_SEQ,
     Commit,
     FaultCommand,
     Hello,
@@ -150,6 +152,9 @@ class StageClock:
         self.grace_s = grace_s
         self.period_s = period_s
         self.keys = keys
+        #: Names this mission's run to the netsim (the ``seq`` of its stage positions): a netsim
+        #: serving mission after mission tells a new mission's stage 0 from a replayed one.
+        self.incarnation = secrets.randbelow(MAX_SEQ)
         # The agents verify our stage channel with the control key, the netsim our clock
         # with the coordinator's key.
         self._control = None if keys is None else keys.control_key()
@@ -239,7 +244,7 @@ class StageClock:
         now = self.transport.now()
         self.current = StageRecord(k, now, events=list(events))
         # The netsim's clock first: where every UAV starts the stage (agents are not told).
-        where = StagePositions(mission=self.mission, sender=COORDINATOR, stage=k,
+        where = StagePositions(mission=self.mission, sender=COORDINATOR, stage=k, seq=self.incarnation,
                                positions=self.trajectory[-1])
         self.transport.publish("clock", encode(where, self._clock))
         msg = StageStart(mission=self.mission, sender=COORDINATOR, stage=k, deadline_s=self.budget_s,

@@ -288,8 +288,10 @@ class Rogue:
         self.errors: list[str] = []
         self._stop = threading.Event()
         self._session = zenoh.open(client_config(endpoint, config_file=config_file))
+        # Only what others publish: its own attacks echoed back would queue ahead of the
+        # mission's traffic, and its idea of the current stage would lag a fast mission.
         self._sub = self._session.declare_subscriber(f"{keys.mission_prefix(mission)}/**",
-                                                     self.capture.on_sample)
+                                                     self.capture.on_sample, allowed_origin=zenoh.Locality.REMOTE)
         self._thread: threading.Thread | None = None
         self._tokens: list[Any] = []
 
