@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench install clean base-image image
+.PHONY: demo test test-fast test-busy lint bench install clean base-image image
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,16 @@ test: $(STAMP)
 # on both cores.
 test-fast: $(STAMP)
 	COOPSEARCH_TEST_SCALE=0.1 $(BIN)/python -m pytest -m "unit or memory" -n 2
+
+# The real-process security tests and the hand-started teams, BUSY_RUNS times in a row (stopping
+# at the first failure), with two busy loops competing for the cores.
+BUSY_RUNS ?= 20
+BUSY_TESTS ?= -m processes tests/security tests/coordinator/test_hand_started.py
+test-busy: $(STAMP)
+	@set -e; for c in 1 2; do (while :; do :; done) & echo $$! >> .busy.pids; done; \
+	trap 'kill $$(cat .busy.pids) 2>/dev/null; rm -f .busy.pids' EXIT; \
+	for i in $$(seq $(BUSY_RUNS)); do echo "== run $$i of $(BUSY_RUNS)"; \
+		$(BIN)/python -m pytest -q -x $(BUSY_TESTS); done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

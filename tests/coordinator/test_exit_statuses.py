@@ -77,7 +77,7 @@ def test_a_netsim_stopped_with_ctrl_c_exits_130_and_with_sigterm_0(monkeypatch: 
             pass
 
     monkeypatch.setattr(relay, "Relay", SignalledRelay)
-    monkeypatch.setattr(relay, "use_mission_runtime", lambda: None)
+    monkeypatch.setattr(relay, "use_mission_runtime", lambda *runtime: None)
     p = argparse.ArgumentParser()
     relay.configure_parser(p)
     args = p.parse_args(["--listen", "tcp/127.0.0.1:7447", "--agents", "2", "--comm-range", "5"])
@@ -123,7 +123,7 @@ def test_an_agent_that_gives_up_on_its_coordinator_exits_1_and_says_so(monkeypat
             return True
 
     monkeypatch.setattr(zt, "ZenohTransport", CoordinatorComesAndGoes)
-    monkeypatch.setattr(zt, "use_mission_runtime", lambda: None)
+    monkeypatch.setattr(zt, "use_mission_runtime", lambda *runtime: None)
     monkeypatch.setenv("COOPSEARCH_KEY", "5f" * 32)
     code = agent_main.main(["--id", "0", "--connect", "tcp/127.0.0.1:7447", "--coordinator-grace", "0",
                             str(SCENARIO)])

@@ -90,7 +90,7 @@ def test_a_team_that_is_all_there_starts(monkeypatch: pytest.MonkeyPatch) -> Non
     team, clock = _team({0, 1, 2}, {0, 1, 2})
     team.mission = "m"
     registered: list[str] = []
-    monkeypatch.setattr(registry, "register", lambda mission, endpoint, key: registered.append(mission))
+    monkeypatch.setattr(registry, "register", lambda mission, endpoint, key, **_: registered.append(mission))
     assert team.await_ready(clock, 5.0) >= 0.0  # type: ignore[arg-type]
     assert registered == ["m"]
 
@@ -142,7 +142,7 @@ def test_an_agent_that_cannot_reach_its_router_says_so_and_warns_without_a_key(
             raise TransportError(f"cannot open zenoh session to {ENDPOINT} (200 attempts in 10.0 s): refused")
 
     monkeypatch.setattr(zt, "ZenohTransport", Unreachable)
-    monkeypatch.setattr(zt, "use_mission_runtime", lambda: None)
+    monkeypatch.setattr(zt, "use_mission_runtime", lambda *runtime: None)
     monkeypatch.delenv("COOPSEARCH_KEY", raising=False)
     monkeypatch.delenv("COOPSEARCH_KEY_FILE", raising=False)
     assert agent_main.main(["--id", "1", "--connect", ENDPOINT, str(SCENARIO)]) == 1
@@ -160,7 +160,7 @@ def test_a_netsim_without_a_key_on_an_open_endpoint_warns(monkeypatch: pytest.Mo
         raise TransportError("cannot open zenoh session: address in use")
 
     monkeypatch.setattr(relay.Relay, "start", cannot_listen)
-    monkeypatch.setattr(relay, "use_mission_runtime", lambda: None)
+    monkeypatch.setattr(relay, "use_mission_runtime", lambda *runtime: None)
     monkeypatch.delenv("COOPSEARCH_KEY", raising=False)
     monkeypatch.delenv("COOPSEARCH_KEY_FILE", raising=False)
     p = argparse.ArgumentParser()

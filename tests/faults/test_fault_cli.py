@@ -32,6 +32,7 @@ from _wait import wait_until
 from coordinator.cli.app import main
 from coordinator.cli.fault_commands import build_command, current_stage
 from coordinator.mission import registry
+from netsim import messages as m
 
 pytestmark = pytest.mark.processes
 
@@ -331,7 +332,9 @@ def test_zenoh_config_reaches_a_router_that_requires_a_password(tmp_path: Path, 
     mission, key = "tfauth" + secrets.token_hex(3), secrets.token_bytes(32)
     client = str(ZENOH / "client-usrpwd.json5")
     with _usrpwd_netsim(tmp_path, mission, key) as endpoint:
-        registry.register(mission, endpoint, key)  # as its coordinator would (this process's pid)
+        # As its coordinator would (this process's pid), with the coordinator's key.
+        coordinator_key = m.Keyring.from_secret(key, m.Party.COORDINATOR, 3).coordinator_key()
+        registry.register(mission, endpoint, coordinator_key)
         code, out, err = _run(capsys, mission, "loss", "0.1", "--timeout", "1")
         assert code == 1 and out == "" and f"cannot reach mission {mission!r}" in err, err
         code, out, err = _run(capsys, mission, "loss", "0.1", "--zenoh-config", client)

@@ -32,8 +32,10 @@ from netsim.linkmodel import LinkModel
 pytestmark = pytest.mark.unit
 
 MISSION = "livecmd"
-KEY = bytes(range(1, 33))
 N = 4
+#: The netsim's keys; the fault command signs as the coordinator, with its key (the registry's).
+KEYS = m.Keyring.from_secret(bytes(range(1, 33)), m.Party.NETSIM, N)
+KEY = KEYS.coordinator_key()
 
 
 class _Bus:
@@ -73,7 +75,7 @@ def _fly(core: NetsimCore, stages: range) -> None:
         core.on_stage(m.encode(m.StagePositions(mission=MISSION, sender=m.COORDINATOR, stage=k, positions=pos), KEY),
                       float(k))
         ack = m.Ack(mission=MISSION, sender=0, recipient=1, stage=k, seq=1, acked_seq=0)
-        core.on_radio(0, m.encode(ack, KEY), k + 0.5)
+        core.on_radio(0, m.encode(ack, KEYS.agent_key(0)), k + 0.5)
 
 
 def _register(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, *, can_disconnect: bool) -> None:
@@ -91,7 +93,7 @@ def _register(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, *, can_disconnect
 def netsim(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[NetsimCore]:
     """A netsim at stage 5 of a mission of :data:`N` agents, in containers, that ``coopsearch
     fault`` reaches."""
-    core = NetsimCore(MISSION, LinkModel(N, 10.0, "lateral"), KEY)
+    core = NetsimCore(MISSION, LinkModel(N, 10.0, "lateral"), KEYS)
     _fly(core, range(6))
     _register(tmp_path, monkeypatch, can_disconnect=True)
     monkeypatch.setattr(_Bus, "core", core)

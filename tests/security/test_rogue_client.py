@@ -137,9 +137,10 @@ def test_rogue_client_changes_nothing_and_is_counted(tmp_path: Path, monkeypatch
     assert set(rogue.sent) == set(Rogue.ATTACKS), rogue.sent
     assert rogue.sent["random_bytes"] == rogue.rounds * len(rogue.targets()), (rogue.rounds, rogue.sent)
 
-    # The result is unchanged.
+    # The result is unchanged (on a difference: which UAVs flew contingencies, how long stages took).
+    why = {"contingency": j["contingency_stages"], "missing": j["missing_commits"], "latency_s": j["stage_latency_s"]}
     assert j["stages"] == STAGES
-    assert np.array_equal(report.trajectory, baseline.trajectory)
+    assert np.array_equal(report.trajectory, baseline.trajectory), why
     assert j["matches_centralised"] and j["first_divergence"] is None
     assert j["contingency_stages"] == {} and j["missing_commits"] == {}
     assert j["team_return"] == baseline.team_return
@@ -310,8 +311,10 @@ def test_rogue_cannot_bypass_the_radio_range(tmp_path: Path, monkeypatch) -> Non
     report, _, rogue, _, agents = _fly_attacked(tmp_path, EXAMPLE1, scenario.team.n_vehicles, "optimal", monkeypatch,
                                                 attacks=("wormhole",), comm_range=3.0, rogue_cls=Wormhole)
     assert rogue.sent["wormhole"] > 100 and not rogue.errors, (rogue.sent, rogue.errors[:3])
+    j = report.to_json()
     assert np.array_equal(report.trajectory, limited), \
-        "the rogue's relaying changed what the range-limited team flew"
+        ("the rogue's relaying changed what the range-limited team flew",
+         {"contingency": j["contingency_stages"], "latency_s": j["stage_latency_s"]})
     assert all(a["rejected"].get("mac", 0) > 0 for a in agents), agents
 
 
