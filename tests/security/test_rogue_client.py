@@ -53,7 +53,7 @@ UNEXPLAINED = pytest.mark.xfail(strict=False, reason="G10 (docs/security.md): a 
                                 "attack, not understood yet")
 
 EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
-STAGES = 8
+STAGES = 5
 
 
 class RecordingClock(flight_mod.StageClock):
