@@ -511,3 +511,61 @@ class Rogue:
             self._session.close()
         except zenoh.ZError:
             pass
+
+
+def _run_rogue(cls: type[Rogue], args: tuple[Any, ...], kwargs: dict[str, Any], conn: Any, rounds: Any) -> None:
+    """A :class:`RogueProcess`'s child: the rogue, driven over ``conn``."""
+    rogue = cls(*args, **kwargs)
+    conn.send(rogue.targets())
+    if conn.recv() == "start":
+        rogue.start()
+        while not conn.poll(0.05):
+            rounds.value = rogue.rounds
+        conn.recv()
+    rogue.stop()
+    rounds.value = rogue.rounds
+    conn.send({"sent": dict(rogue.sent), "errors": rogue.errors, "first_stage": rogue.first_stage})
+
+
+class RogueProcess:
+    """A :class:`Rogue` (or a subclass) in a process of its own, as a rogue client is: its rounds
+    take no CPU time or GIL from this process, where the coordinator runs. The same interface;
+    ``sent``, ``errors`` and ``first_stage`` are known once it stopped."""
+
+    def __init__(self, cls: type[Rogue], *args: Any, **kwargs: Any) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")  # never fork a process holding Zenoh sessions
+        self._rounds = ctx.Value("q", 0)
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_run_rogue, args=(cls, args, kwargs, child, self._rounds), daemon=True)
+        self._proc.start()
+        if not self._conn.poll(60):
+            raise AssertionError("the rogue's process did not come up")
+        self._targets: list[str] = self._conn.recv()
+        self.sent: Counter[str] = Counter()
+        self.errors: list[str] = []
+        self.first_stage: int | None = None
+        self._stopped = False
+
+    @property
+    def rounds(self) -> int:
+        return int(self._rounds.value)
+
+    def targets(self) -> list[str]:
+        return list(self._targets)
+
+    def start(self) -> None:
+        self._conn.send("start")
+
+    def stop(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
+        self._conn.send("stop")
+        if self._conn.poll(30):
+            result = self._conn.recv()
+            self.sent, self.errors, self.first_stage = Counter(result["sent"]), result["errors"], result["first_stage"]
+        self._proc.join(10)
+        if self._proc.is_alive():
+            self._proc.kill()

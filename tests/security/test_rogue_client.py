@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from _security_procs import ROOT, HandMission, Rogue, alive, write_key
+from _security_procs import ROOT, HandMission, Rogue, RogueProcess, alive, write_key
 from _wait import wait_until
 
 import coordinator.mission.flight as flight_mod
@@ -46,11 +46,11 @@ from scenario import load_scenario
 
 pytestmark = pytest.mark.processes
 
-#: Under the full attack the flown trajectory differed from the unattacked one in the last
-#: stage in some runs, and the range-limited one under the wormhole in one run of several,
-#: with nothing refused that could explain it: not understood yet (docs/security.md, G10).
-UNEXPLAINED = pytest.mark.xfail(strict=False, reason="G10 (docs/security.md): a rare trajectory difference under "
-                                "attack, not understood yet")
+#: Under the full attack a stage now and then runs to its deadline with every UAV on its
+#: contingency (and, rarely, the range-limited team under the wormhole differs from the in-memory
+#: one), while every attack is refused and counted: not understood yet (docs/security.md, G10).
+UNEXPLAINED = pytest.mark.xfail(strict=False, reason="G10 (docs/security.md): under attack a stage sometimes "
+                                "runs to its deadline, not understood yet")
 
 EXAMPLE1 = ROOT / "scenario" / "builtin" / "example1.toml"
 STAGES = 5
@@ -81,8 +81,8 @@ def _fly_attacked(tmp_path: Path, scenario_path: Path, n: int, algorithm: str,
     scenario = load_scenario(scenario_path)
     with HandMission(scenario_path, n, key_file, tmp_path, comm_range=comm_range,
                      netsim_config=router_config, agent_config=client_config_file) as hm:
-        rogue = rogue_cls(hm.endpoint, hm.mission, n, attacks=attacks,
-                          config_file=None if rogue_config is None else str(rogue_config))
+        rogue = RogueProcess(rogue_cls, hm.endpoint, hm.mission, n, attacks=attacks,
+                             config_file=None if rogue_config is None else str(rogue_config))
         try:
             rogue.start()
             team = HandStartedTeam(hm.endpoint, mission=hm.mission, key_file=str(key_file),
