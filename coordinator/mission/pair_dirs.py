@@ -13,7 +13,9 @@ import shutil
 import tempfile
 from collections.abc import Callable, Iterable
 
-__all__ = ["PREFIX", "owner_pid", "stale", "pid_alive", "remove_stale", "make_pair_dir"]
+from .registry import pid_alive
+
+__all__ = ["PREFIX", "owner_pid", "stale", "remove_stale", "make_pair_dir"]
 
 PREFIX = "coopsearch-pairs-"
 
@@ -36,19 +38,6 @@ def stale(names: Iterable[str], alive: Callable[[int], bool]) -> list[str]:
         if pid is not None and not alive(pid):
             out.append(name)
     return sorted(out)
-
-
-def pid_alive(pid: int) -> bool:
-    """Whether a process ``pid`` exists (one of another user's counts as alive)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    except (OverflowError, ValueError):
-        return False
-    return True
 
 
 def remove_stale(directory: str | None = None) -> list[str]:

@@ -65,6 +65,8 @@ def pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
+    except (OverflowError, ValueError):  # no such pid can exist
+        return False
     return True
 
 
