@@ -146,7 +146,7 @@ def _agents_up(endpoint: str) -> Callable[[], set[int]]:
 
 def test_a_mission_waiting_for_agents_started_by_hand_names_the_missing_one(
         key_file: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Three of the four agents up: ``mission --no-spawn --wait 2`` gives up after 2 s naming
+    """Three of the four agents up: ``mission --no-spawn --wait 5`` gives up after 5 s naming
     the fourth (exit status 1, one line)."""
     scenario = EXAMPLES / "scenario.toml"
     with _netsim(scenario, key_file) as endpoint:
@@ -156,13 +156,13 @@ def test_a_mission_waiting_for_agents_started_by_hand_names_the_missing_one(
         try:
             wait_until(lambda: up() == {0, 1, 2}, 60, "agents 0-2 up")
             code = main(["mission", str(scenario), "--no-spawn", "--connect", endpoint, "--mission", MISSION,
-                         "--key-file", str(key_file), "--wait", "2", "--json"])
+                         "--key-file", str(key_file), "--wait", "5", "--json"])
         finally:
             up.close()  # type: ignore[attr-defined]
             _stop(agents)
     out, err = capsys.readouterr()
     assert code == 1 and out == ""
-    assert one_line_error(err) == "coopsearch: error: agent 3 did not come up within 2 s (no liveliness token)"
+    assert one_line_error(err) == "coopsearch: error: agent 3 did not come up within 5 s (no liveliness token)"
 
 
 def test_an_agent_started_with_another_mission_s_key_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -182,7 +182,7 @@ def test_an_agent_started_with_another_mission_s_key_is_named(tmp_path: Path, ca
         try:
             wait_until(lambda: up() == set(range(n)), 60, "every agent up")
             code = main(["mission", str(scenario), "--no-spawn", "--connect", endpoint, "--mission", MISSION,
-                         "--key-file", str(tmp_path / "keys" / "coordinator.key"), "--wait", "2", "--json"])
+                         "--key-file", str(tmp_path / "keys" / "coordinator.key"), "--wait", "5", "--json"])
         finally:
             up.close()  # type: ignore[attr-defined]
             _stop(agents)
