@@ -122,8 +122,10 @@ class ZenohTeam:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                up = {i for role, i in tr.peers("agent", timeout=min(1.0, max(0.1, deadline - time.monotonic())))
-                      if role == "agent"}
+                # The tokens our liveliness subscriber reported, and those a query finds: on a
+                # loaded machine either may be the first to know.
+                up = set(clock.up) | {i for role, i in tr.peers("agent", timeout=min(1.0, max(0.1, deadline - time.monotonic())))
+                                      if role == "agent"}
             except NetsimError as exc:
                 raise LaunchError(f"cannot ask the router which agents are up: {exc}") from exc
             missing = sorted(everyone - up)
@@ -132,7 +134,7 @@ class ZenohTeam:
             if time.monotonic() >= deadline:
                 raise LaunchError(self._not_ready(Phase.UP, missing, timeout_s))
             self._waiting(Phase.UP, missing, timeout_s)
-            time.sleep(0.05)
+            tr.poll(0.05)  # liveliness events (and early Hellos) reach the clock
         # Every agent says Hello on seeing our token (its first, on start, may have gone
         # before we subscribed). Start only once all have: a Hello that arrives after
         # stage 0 began would read as a restarted process and be rejoined.

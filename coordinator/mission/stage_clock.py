@@ -167,6 +167,8 @@ class StageClock:
         self.records: list[StageRecord] = []
         self.hellos: dict[int, int] = {}
         self.rejected: Counter[str] = Counter()
+        #: Agents whose liveliness token the transport has reported (see :meth:`peer`).
+        self.up: set[int] = set()
         self.transport: Transport | None = None
         self.done = False
         self.current: StageRecord | None = None
@@ -318,9 +320,11 @@ class StageClock:
             self.netsim_up = alive
         elif role == "agent" and 0 <= ident < self.n:
             if alive:
+                self.up.add(ident)
                 self.gone.discard(ident)
                 self.expected.discard(ident)
             else:
+                self.up.discard(ident)
                 self.gone.add(ident)
         else:
             return

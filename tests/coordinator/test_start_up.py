@@ -32,6 +32,7 @@ SCENARIO = Path(__file__).resolve().parents[2] / "examples" / "scenario.toml"
 class FakeClock:
     def __init__(self) -> None:
         self.hellos: dict[int, int] = {}
+        self.up: set[int] = set()  # what liveliness events said: nothing (the transport's query tells)
 
 
 class FakeTransport:
