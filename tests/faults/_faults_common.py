@@ -291,18 +291,15 @@ class RadioLog:
     received: Counter = field(default_factory=Counter)  # (stage, kind, src, dst) -> copies
 
 
-class CountingTransport:
-    """Transport proxy of one agent: records each radio payload it sends, forwards everything."""
+class ProxyTransport:
+    """Forwards everything to the agent's own transport (subclasses see the radio first)."""
 
-    def __init__(self, inner: Any, log: RadioLog) -> None:
+    def __init__(self, inner: Any) -> None:
         self._inner = inner
-        self._log = log
         self.node = inner.node
         self.mission = inner.mission
 
     def send_radio(self, dst: int, payload: bytes) -> None:
-        h = peek_header(payload)
-        self._log.sent.append((h.stage, h.kind, self.node.id, dst))
         self._inner.send_radio(dst, payload)
 
     def publish(self, channel: str, payload: bytes) -> None:
@@ -316,6 +313,20 @@ class CountingTransport:
 
     def close(self) -> None:
         self._inner.close()
+
+
+class CountingTransport(ProxyTransport):
+    """Transport proxy of one agent: records each radio payload it sends, forwards everything."""
+
+    def __init__(self, inner: Any, log: RadioLog) -> None:
+        super().__init__(inner)
+        self._log = log
+
+    def send_radio(self, dst: int, payload: bytes) -> None:
+        h = peek_header(payload)
+        self._log.sent.append((h.stage, h.kind, self.node.id, dst))
+        self._inner.send_radio(dst, payload)
+
 
 
 def _counting_handler(me: int, inner: Handler, log: RadioLog) -> Handler:
@@ -365,15 +376,13 @@ class InstrumentedTeam(MemoryTeam):
 DropRule = Callable[[int, str, int, int], bool]
 
 
-class DroppingTransport:
+class DroppingTransport(ProxyTransport):
     """Transport proxy of one agent: the radio messages ``drop`` selects never leave it."""
 
     def __init__(self, inner: Any, drop: DropRule, dropped: Counter) -> None:
-        self._inner = inner
+        super().__init__(inner)
         self._drop = drop
         self._dropped = dropped
-        self.node = inner.node
-        self.mission = inner.mission
 
     def send_radio(self, dst: int, payload: bytes) -> None:
         h = peek_header(payload)
@@ -382,17 +391,6 @@ class DroppingTransport:
             return
         self._inner.send_radio(dst, payload)
 
-    def publish(self, channel: str, payload: bytes) -> None:
-        self._inner.publish(channel, payload)
-
-    def now(self) -> float:
-        return self._inner.now()
-
-    def call_later(self, delay: float, fn: Callable[[], None]) -> Any:
-        return self._inner.call_later(delay, fn)
-
-    def close(self) -> None:
-        self._inner.close()
 
 
 class DroppingTeam(MemoryTeam):
